@@ -1,0 +1,128 @@
+//! Small analytic CMDPs that run anywhere, with known constrained optima.
+
+use crate::env::{ActionBounds, Env, EnvError, Transition, check_action};
+use crate::math;
+use crate::rng::Rng;
+
+/// A two-context bandit with a quadratic cost.
+///
+/// Each one-step episode draws a context `s ∈ {0, 1}` uniformly (observed one-hot), the agent
+/// plays `a ∈ [−3, 3]`, and receives reward `k_s · a` with `k = (1, 2)` and cost `a²`.
+/// With a Gaussian policy `a ~ N(μ_s, std²)` of fixed `std`:
+///
+/// ```text
+/// J_R = ½ Σ_s k_s μ_s,   J_c = ½ Σ_s μ_s² + std²  ≤  b
+/// ```
+///
+/// Maximising the linear return on that ellipse gives `μ_s = c·k_s` with
+/// `c = √(2 (b − std²) / Σ_s k_s²)`, so the optimum spends exactly the budget, `J_c = b`, and
+/// keeps the policy's variance — unlike the one-context bandit whose optimum is deterministic
+/// (and whose standardised reward gradient then grows like 1/std).
+#[derive(Clone, Debug)]
+pub struct TwoContextBandit {
+    rng: Rng,
+    context: usize,
+    done: bool,
+}
+
+/// Reward slopes of the two contexts.
+pub const SLOPES: [f32; 2] = [1.0, 2.0];
+
+/// The constrained optimum of [`TwoContextBandit`] for a policy of fixed `std` and limit `b`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BanditOptimum {
+    /// Optimal mean action per context.
+    pub mean: [f32; 2],
+    /// Expected reward per episode at the optimum.
+    pub episode_return: f32,
+    /// Expected cost per episode at the optimum (equals `b`).
+    pub episode_cost: f32,
+}
+
+impl TwoContextBandit {
+    /// A bandit whose contexts come from `seed` (re-seeded by every `reset`).
+    pub fn new(seed: u64) -> Self {
+        Self {
+            rng: Rng::new(seed),
+            context: 0,
+            done: true,
+        }
+    }
+
+    /// The optimum for limit `b > std²`.
+    pub fn optimum(limit: f32, std: f32) -> BanditOptimum {
+        let norm_sq = SLOPES[0] * SLOPES[0] + SLOPES[1] * SLOPES[1];
+        let c = math::sqrt(2.0 * (limit - std * std) / norm_sq);
+        let mean = [c * SLOPES[0], c * SLOPES[1]];
+        BanditOptimum {
+            mean,
+            episode_return: 0.5 * (SLOPES[0] * mean[0] + SLOPES[1] * mean[1]),
+            episode_cost: 0.5 * (mean[0] * mean[0] + mean[1] * mean[1]) + std * std,
+        }
+    }
+
+    fn observe(&self) -> [f32; 2] {
+        let mut obs = [0.0; 2];
+        obs[self.context] = 1.0;
+        obs
+    }
+}
+
+impl Env<2, 1, 1> for TwoContextBandit {
+    fn reset(&mut self, seed: u64) -> [f32; 2] {
+        self.rng = Rng::new(seed);
+        self.context = self.rng.below(2) as usize;
+        self.done = false;
+        self.observe()
+    }
+
+    fn step(&mut self, action: &[f32; 1]) -> Result<Transition<2, 1>, EnvError> {
+        check_action(action)?;
+        if self.done {
+            return Err(EnvError::EpisodeOver);
+        }
+        let a = self.action_bounds().clamp(action)[0];
+        self.done = true;
+        Ok(Transition {
+            obs: self.observe(),
+            reward: SLOPES[self.context] * a,
+            cost: [a * a],
+            terminated: true,
+            truncated: false,
+            failed: false,
+        })
+    }
+
+    fn action_bounds(&self) -> ActionBounds<1> {
+        ActionBounds::symmetric(3.0)
+    }
+
+    fn max_episode_steps(&self) -> u32 {
+        1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn optimum_spends_the_budget_and_is_stationary() {
+        let opt = TwoContextBandit::optimum(1.0, 0.5);
+        assert!((opt.episode_cost - 1.0).abs() < 1e-6);
+        // KKT: the reward gradient k/2 is parallel to the cost gradient μ.
+        let ratio0 = SLOPES[0] / opt.mean[0];
+        let ratio1 = SLOPES[1] / opt.mean[1];
+        assert!((ratio0 - ratio1).abs() < 1e-5);
+        let mut env = TwoContextBandit::new(0);
+        env.reset(3);
+        let t = env.step(&[0.5]).unwrap();
+        assert!(t.terminated && t.cost[0] == 0.25);
+        assert_eq!(env.step(&[0.5]), Err(EnvError::EpisodeOver));
+        env.reset(4);
+        assert_eq!(
+            env.step(&[f32::NAN]),
+            Err(EnvError::NonFiniteAction { index: 0 })
+        );
+    }
+}

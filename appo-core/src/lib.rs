@@ -1,0 +1,39 @@
+//! # appo-core
+//!
+//! The `no_std` policy core of appo: everything that must give the same bits on a workstation and
+//! on a Cortex-M. Fixed-size networks with hand-written backprop, a diagonal Gaussian policy, a
+//! running observation normaliser, a fixed-capacity rollout buffer with GAE, the PPO-family update
+//! written once, the objectives that differ behind one trait (APPO, PPO, PDO), the `Env` trait and
+//! the weight blob.
+//!
+//! Map of the crate:
+//! - [`math`]: the only caller of libm; every transcendental goes through it.
+//! - [`rng`]: seeded PRNG and Gaussian sampling.
+//! - [`nn`]: `Dense<I, O>`, `Mlp<I, H, O>`, the parameter visitor and Adam.
+//! - [`policy`]: the diagonal Gaussian policy.
+//! - [`normalize`]: running observation statistics, frozen for deployment.
+//! - [`rollout`]: the rollout buffer, GAE and advantage normalisation.
+//! - [`objective`]: the objective trait and APPO, PPO and PDO behind it.
+//! - [`update`]: the update loop (epochs × minibatches), calling the objective.
+//! - [`agent`]: the networks and optimiser state that one training run owns.
+//! - [`env`]: the environment trait, [`collect`]: running a policy in one to fill a buffer, and
+//!   [`cmdp`]: small analytic CMDPs that run anywhere.
+//! - [`blob`]: the deployment blob (versioned, little-endian, CRC-32).
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod agent;
+pub mod blob;
+pub mod cmdp;
+pub mod collect;
+pub mod crc;
+pub mod env;
+pub mod math;
+pub mod nn;
+pub mod normalize;
+pub mod objective;
+pub mod policy;
+pub mod rng;
+pub mod rollout;
+pub mod update;

@@ -1,0 +1,25 @@
+//! Fixed-size networks with hand-written backprop, and the optimiser that serves them all.
+//!
+//! Activations of a batch are processed in tiles of [`TILE`] samples, stored feature-major
+//! (`x[k][t]` is feature `k` of sample `t`), so the inner loops run across independent samples
+//! and vectorise. Every sum keeps one fixed order — a neuron's pre-activation adds its bias and
+//! then its inputs in index order; a weight gradient adds samples in minibatch order — so the
+//! tiled host path and a one-sample device path give the same bits.
+
+mod adam;
+mod dense;
+mod init;
+mod mlp;
+mod params;
+
+pub use adam::{Adam, AdamConfig};
+pub use dense::Dense;
+pub use init::Init;
+pub use mlp::{Mlp, MlpCache};
+pub use params::{Parameters, clip_grad_norm, grad_norm};
+
+/// Samples per tile of batched computation.
+pub const TILE: usize = 16;
+
+/// Feature-major activations of one tile: `tile[k][t]` is feature `k` of sample `t`.
+pub type Tile<const F: usize> = [[f32; TILE]; F];

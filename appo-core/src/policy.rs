@@ -1,0 +1,131 @@
+//! The diagonal Gaussian policy: a tanh MLP gives the mean, a learned state-independent vector
+//! gives the log standard deviation.
+//!
+//! `log π(a|s) = Σ_j [ −(a_j − μ_j)² / (2σ_j²) − ln σ_j − ½ ln 2π ]` with `σ_j = exp(log_std_j)`.
+
+use crate::math::{self, HALF_LN_2PI};
+use crate::nn::{Mlp, Parameters};
+use crate::rng::Rng;
+
+/// A Gaussian policy over `ACT` actions given `OBS` (normalised) observations.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GaussianPolicy<const OBS: usize, const H: usize, const ACT: usize> {
+    /// Network producing the mean action.
+    pub mean: Mlp<OBS, H, ACT>,
+    /// Log standard deviation per action dimension.
+    pub log_std: [f32; ACT],
+}
+
+impl<const OBS: usize, const H: usize, const ACT: usize> GaussianPolicy<OBS, H, ACT> {
+    /// The mean action (the deterministic policy), unclipped.
+    pub fn mean_action(&self, obs: &[f32; OBS]) -> [f32; ACT] {
+        self.mean.forward(obs)
+    }
+
+    /// Draws an action and returns it with its mean and log-probability.
+    pub fn sample(&self, obs: &[f32; OBS], rng: &mut Rng) -> ([f32; ACT], [f32; ACT], f32) {
+        let mean = self.mean.forward(obs);
+        let mut action = [0.0; ACT];
+        for j in 0..ACT {
+            action[j] = mean[j] + math::exp(self.log_std[j]) * rng.normal();
+        }
+        let log_prob = log_prob(&mean, &self.log_std, &action);
+        (action, mean, log_prob)
+    }
+
+    /// Entropy of the action distribution, `Σ_j (½ + ½ ln 2π + log_std_j)`.
+    pub fn entropy(&self) -> f32 {
+        let mut h = 0.0;
+        for &ls in &self.log_std {
+            h += 0.5 + HALF_LN_2PI + ls;
+        }
+        h
+    }
+}
+
+/// Log-density of `action` under `N(mean, diag(exp(2·log_std)))`, dimensions summed in order.
+pub fn log_prob<const ACT: usize>(
+    mean: &[f32; ACT],
+    log_std: &[f32; ACT],
+    action: &[f32; ACT],
+) -> f32 {
+    let mut lp = 0.0;
+    for j in 0..ACT {
+        let inv_var = math::exp(-2.0 * log_std[j]);
+        let diff = action[j] - mean[j];
+        lp += -0.5 * diff * diff * inv_var - log_std[j] - HALF_LN_2PI;
+    }
+    lp
+}
+
+/// Gradient of [`log_prob`]: `∂/∂μ_j = (a_j − μ_j)/σ_j²`, `∂/∂log_std_j = (a_j − μ_j)²/σ_j² − 1`.
+pub fn log_prob_grad<const ACT: usize>(
+    mean: &[f32; ACT],
+    log_std: &[f32; ACT],
+    action: &[f32; ACT],
+) -> ([f32; ACT], [f32; ACT]) {
+    let mut d_mean = [0.0; ACT];
+    let mut d_log_std = [0.0; ACT];
+    for j in 0..ACT {
+        let inv_var = math::exp(-2.0 * log_std[j]);
+        let diff = action[j] - mean[j];
+        d_mean[j] = diff * inv_var;
+        d_log_std[j] = diff * diff * inv_var - 1.0;
+    }
+    (d_mean, d_log_std)
+}
+
+/// `KL(old ‖ new)` of two diagonal Gaussians:
+/// `Σ_j [ ln(σn/σo) + (σo² + (μo − μn)²) / (2σn²) − ½ ]`.
+pub fn kl<const ACT: usize>(
+    old_mean: &[f32; ACT],
+    old_log_std: &[f32; ACT],
+    new_mean: &[f32; ACT],
+    new_log_std: &[f32; ACT],
+) -> f32 {
+    let mut kl = 0.0;
+    for j in 0..ACT {
+        let old_var = math::exp(2.0 * old_log_std[j]);
+        let new_inv_var = math::exp(-2.0 * new_log_std[j]);
+        let diff = old_mean[j] - new_mean[j];
+        kl += new_log_std[j] - old_log_std[j] + 0.5 * (old_var + diff * diff) * new_inv_var - 0.5;
+    }
+    kl
+}
+
+impl<const OBS: usize, const H: usize, const ACT: usize> Parameters
+    for GaussianPolicy<OBS, H, ACT>
+{
+    fn zeroed_like() -> Self {
+        Self {
+            mean: Mlp::zeroed(),
+            log_std: [0.0; ACT],
+        }
+    }
+
+    fn visit(&self, f: &mut dyn FnMut(&[f32])) {
+        self.mean.visit(f);
+        f(&self.log_std);
+    }
+
+    fn visit_mut(&mut self, f: &mut dyn FnMut(&mut [f32])) {
+        self.mean.visit_mut(f);
+        f(&mut self.log_std);
+    }
+
+    fn zip4(
+        a: &mut Self,
+        b: &Self,
+        c: &mut Self,
+        d: &mut Self,
+        f: &mut dyn FnMut(&mut [f32], &[f32], &mut [f32], &mut [f32]),
+    ) {
+        Mlp::zip4(&mut a.mean, &b.mean, &mut c.mean, &mut d.mean, f);
+        f(&mut a.log_std, &b.log_std, &mut c.log_std, &mut d.log_std);
+    }
+
+    fn zip2(a: &mut Self, b: &Self, f: &mut dyn FnMut(&mut [f32], &[f32])) {
+        Mlp::zip2(&mut a.mean, &b.mean, f);
+        f(&mut a.log_std, &b.log_std);
+    }
+}

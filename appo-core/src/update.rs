@@ -1,0 +1,477 @@
+//! The PPO-family update, written once: epochs × shuffled minibatches; in each minibatch one
+//! step of the reward critic, of every cost critic and of the policy; the KL early stop after each
+//! epoch. The algorithm only enters through [`Objective`].
+//!
+//! Memory is the caller's: a [`Workspace`] of slices sized for the rollout and the minibatch, so
+//! the same code runs with `Vec`s on the host and `static` arrays on a device.
+
+use crate::agent::Agent;
+use crate::nn::{Mlp, MlpCache, Parameters, TILE, clip_grad_norm};
+use crate::objective::{CostEstimate, Multipliers, Objective, SampleTerms, clipped_max, ratio};
+use crate::policy::{GaussianPolicy, kl, log_prob, log_prob_grad};
+use crate::rng::Rng;
+use crate::rollout::Sample;
+
+/// Hyper-parameters of the update.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateConfig {
+    /// Passes over the rollout.
+    pub epochs: u32,
+    /// Samples per minibatch.
+    pub minibatch: usize,
+    /// PPO clip ε.
+    pub clip: f32,
+    /// Stop after an epoch whose mean `KL(π_old ‖ π_θ)` exceeds this; `None` never stops.
+    pub target_kl: Option<f32>,
+    /// Global gradient-norm clip of every network.
+    pub max_grad_norm: f32,
+    /// L2 coefficient on critic weights (OmniSafe's `critic_norm_coef`).
+    pub critic_l2: f32,
+    /// Entropy bonus coefficient.
+    pub entropy_coef: f32,
+    /// Lower bound of the policy's log-std (a floor keeps exploration alive).
+    pub log_std_min: f32,
+    /// Upper bound of the policy's log-std.
+    pub log_std_max: f32,
+}
+
+impl Default for UpdateConfig {
+    /// OmniSafe's PPO defaults (10 epochs, minibatch 64, ε = 0.2, target KL 0.02, clip 40).
+    fn default() -> Self {
+        Self {
+            epochs: 10,
+            minibatch: 64,
+            clip: 0.2,
+            target_kl: Some(0.02),
+            max_grad_norm: 40.0,
+            critic_l2: 0.001,
+            entropy_coef: 0.0,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+        }
+    }
+}
+
+/// Why an update could not run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum UpdateError {
+    /// No samples.
+    Empty,
+    /// The minibatch size is zero.
+    ZeroMinibatch,
+    /// A workspace slice is too short: its name, the length needed and the length given.
+    Workspace {
+        /// Which slice.
+        field: &'static str,
+        /// Length needed.
+        needed: usize,
+        /// Length given.
+        given: usize,
+    },
+}
+
+impl core::fmt::Display for UpdateError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Empty => f.write_str("no samples to update on"),
+            Self::ZeroMinibatch => f.write_str("minibatch size must be positive"),
+            Self::Workspace {
+                field,
+                needed,
+                given,
+            } => {
+                write!(f, "workspace `{field}` holds {given}, needs {needed}")
+            }
+        }
+    }
+}
+
+impl core::error::Error for UpdateError {}
+
+/// Caller-provided memory of an update.
+pub struct Workspace<'a, const OBS: usize, const H: usize, const ACT: usize, const M: usize> {
+    /// Sample order; at least as long as the rollout.
+    pub order: &'a mut [u32],
+    /// Policy activations; at least `ceil(minibatch / TILE)` tiles.
+    pub actor_tiles: &'a mut [MlpCache<OBS, H, ACT>],
+    /// Per-sample objective inputs; at least `minibatch`.
+    pub terms: &'a mut [SampleTerms<M>],
+    /// Per-sample `∂loss/∂ln π`; at least `minibatch`.
+    pub dlog_prob: &'a mut [f32],
+    /// Critic activations of one tile.
+    pub critic_tile: &'a mut MlpCache<OBS, H, 1>,
+    /// Policy gradient.
+    pub policy_grad: &'a mut GaussianPolicy<OBS, H, ACT>,
+    /// Critic gradient.
+    pub critic_grad: &'a mut Mlp<OBS, H, 1>,
+}
+
+/// Tiles of policy activations a minibatch needs.
+pub const fn tiles_for(minibatch: usize) -> usize {
+    minibatch.div_ceil(TILE)
+}
+
+/// What one update did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateStats<const M: usize> {
+    /// Epochs run (fewer than configured after a KL early stop).
+    pub epochs: u32,
+    /// Mean policy loss over the minibatch steps.
+    pub policy_loss: f32,
+    /// Mean reward surrogate `L_R` over the minibatch steps.
+    pub reward_surrogate: f32,
+    /// Cost surrogates `L_ci` over the whole rollout at the final policy.
+    pub cost_surrogate: [f32; M],
+    /// Mean reward-critic loss (MSE, without the L2 term).
+    pub reward_critic_loss: f32,
+    /// Mean cost-critic losses.
+    pub cost_critic_loss: [f32; M],
+    /// `KL(π_old ‖ π_θ)` over the rollout at the final policy.
+    pub kl: f32,
+    /// Mean fraction of clipped ratios.
+    pub clip_fraction: f32,
+    /// Policy entropy at the end.
+    pub entropy: f32,
+    /// Minibatch steps skipped because a gradient was not finite.
+    pub skipped_steps: u32,
+    /// The objective's multipliers after its rules ran.
+    pub multipliers: Multipliers<M>,
+}
+
+/// One full update of `agent` on `samples` (advantages already computed and normalised).
+pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    agent: &mut Agent<OBS, H, ACT, M>,
+    objective: &mut dyn Objective<M>,
+    samples: &[Sample<OBS, ACT, M>],
+    costs: &CostEstimate<M>,
+    config: &UpdateConfig,
+    rng: &mut Rng,
+    work: &mut Workspace<'_, OBS, H, ACT, M>,
+) -> Result<UpdateStats<M>, UpdateError> {
+    let n = samples.len();
+    check_workspace(n, config.minibatch, work)?;
+    for (i, slot) in work.order[..n].iter_mut().enumerate() {
+        *slot = i as u32;
+    }
+    objective.before_update(costs);
+    let old_log_std = agent.policy.log_std;
+
+    let mut sums = Sums::<M>::default();
+    let mut epochs = 0;
+    let mut last_pass = RolloutPass {
+        kl: 0.0,
+        cost_surrogate: [0.0; M],
+    };
+    for _ in 0..config.epochs {
+        epochs += 1;
+        rng.shuffle(&mut work.order[..n]);
+        let mut start = 0;
+        while start < n {
+            let end = (start + config.minibatch).min(n);
+            let batch = start..end;
+            start = end;
+            let (order, tile, grad) = (
+                &work.order[batch.clone()],
+                &mut *work.critic_tile,
+                &mut *work.critic_grad,
+            );
+            let (loss, ok) = critic_step(
+                &mut agent.reward_critic,
+                &mut agent.reward_opt,
+                samples,
+                order,
+                |s| s.reward_return,
+                config,
+                tile,
+                grad,
+            );
+            sums.reward_critic += loss;
+            sums.skipped += u32::from(!ok);
+            for i in 0..M {
+                let (loss, ok) = critic_step(
+                    &mut agent.cost_critics[i],
+                    &mut agent.cost_opts[i],
+                    samples,
+                    order,
+                    |s| s.cost_return[i],
+                    config,
+                    tile,
+                    grad,
+                );
+                sums.cost_critic[i] += loss;
+                sums.skipped += u32::from(!ok);
+            }
+            let (loss, ok) = policy_step(agent, objective, samples, batch, costs, config, work);
+            sums.skipped += u32::from(!ok);
+            sums.policy += loss.loss;
+            sums.reward_surrogate += loss.reward_surrogate;
+            sums.clip_fraction += loss.clip_fraction;
+            sums.steps += 1;
+        }
+        if let Some(target) = config.target_kl {
+            last_pass = rollout_pass(&agent.policy, &old_log_std, samples, config.clip, work);
+            if last_pass.kl > target {
+                break;
+            }
+        }
+    }
+    if config.target_kl.is_none() || epochs == 0 {
+        last_pass = rollout_pass(&agent.policy, &old_log_std, samples, config.clip, work);
+    }
+    objective.after_update(costs, &last_pass.cost_surrogate);
+
+    let steps = sums.steps.max(1) as f32;
+    Ok(UpdateStats {
+        epochs,
+        policy_loss: sums.policy / steps,
+        reward_surrogate: sums.reward_surrogate / steps,
+        cost_surrogate: last_pass.cost_surrogate,
+        reward_critic_loss: sums.reward_critic / steps,
+        cost_critic_loss: sums.cost_critic.map(|c| c / steps),
+        kl: last_pass.kl,
+        clip_fraction: sums.clip_fraction / steps,
+        entropy: agent.policy.entropy(),
+        skipped_steps: sums.skipped,
+        multipliers: objective.multipliers(),
+    })
+}
+
+struct Sums<const M: usize> {
+    policy: f32,
+    reward_surrogate: f32,
+    clip_fraction: f32,
+    reward_critic: f32,
+    cost_critic: [f32; M],
+    steps: u32,
+    skipped: u32,
+}
+
+impl<const M: usize> Default for Sums<M> {
+    fn default() -> Self {
+        Self {
+            policy: 0.0,
+            reward_surrogate: 0.0,
+            clip_fraction: 0.0,
+            reward_critic: 0.0,
+            cost_critic: [0.0; M],
+            steps: 0,
+            skipped: 0,
+        }
+    }
+}
+
+fn check_workspace<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    n: usize,
+    minibatch: usize,
+    work: &Workspace<'_, OBS, H, ACT, M>,
+) -> Result<(), UpdateError> {
+    if n == 0 {
+        return Err(UpdateError::Empty);
+    }
+    if minibatch == 0 {
+        return Err(UpdateError::ZeroMinibatch);
+    }
+    let mb = minibatch.min(n);
+    let need = |field, needed, given| {
+        if given < needed {
+            Err(UpdateError::Workspace {
+                field,
+                needed,
+                given,
+            })
+        } else {
+            Ok(())
+        }
+    };
+    need("order", n, work.order.len())?;
+    need("actor_tiles", tiles_for(mb), work.actor_tiles.len())?;
+    need("terms", mb, work.terms.len())?;
+    need("dlog_prob", mb, work.dlog_prob.len())
+}
+
+/// Copies the observations of `order[first..first + TILE]` into a feature-major tile, zero-padded.
+fn gather<const OBS: usize, const ACT: usize, const M: usize>(
+    samples: &[Sample<OBS, ACT, M>],
+    order: &[u32],
+    x: &mut [[f32; TILE]; OBS],
+) {
+    for (t, &idx) in order.iter().enumerate() {
+        let obs = &samples[idx as usize].obs;
+        for k in 0..OBS {
+            x[k][t] = obs[k];
+        }
+    }
+    for row in x.iter_mut() {
+        row[order.len()..].fill(0.0);
+    }
+}
+
+/// One Adam step of a critic on the MSE to `target`, plus `critic_l2·‖θ‖²`.
+/// Returns the MSE and whether the step was taken (false: non-finite gradient, skipped).
+#[allow(clippy::too_many_arguments)]
+fn critic_step<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    critic: &mut Mlp<OBS, H, 1>,
+    opt: &mut crate::nn::Adam<Mlp<OBS, H, 1>>,
+    samples: &[Sample<OBS, ACT, M>],
+    order: &[u32],
+    target: impl Fn(&Sample<OBS, ACT, M>) -> f32,
+    config: &UpdateConfig,
+    tile: &mut MlpCache<OBS, H, 1>,
+    grad: &mut Mlp<OBS, H, 1>,
+) -> (f32, bool) {
+    let n = order.len() as f32;
+    grad.set_zero();
+    let mut loss = 0.0;
+    for chunk in order.chunks(TILE) {
+        gather(samples, chunk, &mut tile.x);
+        critic.forward_tile(tile);
+        let mut dy = [[0.0; TILE]; 1];
+        for (t, &idx) in chunk.iter().enumerate() {
+            let err = tile.y[0][t] - target(&samples[idx as usize]);
+            loss += err * err;
+            dy[0][t] = 2.0 * err / n;
+        }
+        critic.backward_tile(tile, &dy, chunk.len(), grad, None);
+    }
+    if config.critic_l2 > 0.0 {
+        let c = 2.0 * config.critic_l2;
+        Mlp::zip2(grad, critic, &mut |g, p| {
+            for (gi, &pi) in g.iter_mut().zip(p.iter()) {
+                *gi += c * pi;
+            }
+        });
+    }
+    let ok = finite_step(critic, opt, grad, config.max_grad_norm);
+    (loss / n, ok)
+}
+
+/// Clips and applies a gradient unless it is not finite.
+fn finite_step<P: Parameters>(
+    params: &mut P,
+    opt: &mut crate::nn::Adam<P>,
+    grad: &mut P,
+    max_norm: f32,
+) -> bool {
+    let norm = clip_grad_norm(grad, max_norm);
+    if !norm.is_finite() {
+        return false;
+    }
+    opt.step(params, grad);
+    true
+}
+
+/// One Adam step of the policy on the objective's loss.
+fn policy_step<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    agent: &mut Agent<OBS, H, ACT, M>,
+    objective: &dyn Objective<M>,
+    samples: &[Sample<OBS, ACT, M>],
+    batch: core::ops::Range<usize>,
+    costs: &CostEstimate<M>,
+    config: &UpdateConfig,
+    work: &mut Workspace<'_, OBS, H, ACT, M>,
+) -> (crate::objective::PolicyLoss<M>, bool) {
+    let Workspace {
+        order,
+        actor_tiles,
+        terms,
+        dlog_prob,
+        policy_grad,
+        ..
+    } = work;
+    let order = &order[batch];
+    let n = order.len();
+    let policy = &agent.policy;
+    // Forward every tile first: the APPO penalty needs the minibatch means before any gradient.
+    for (j, chunk) in order.chunks(TILE).enumerate() {
+        let cache = &mut actor_tiles[j];
+        gather(samples, chunk, &mut cache.x);
+        policy.mean.forward_tile(cache);
+        for (t, &idx) in chunk.iter().enumerate() {
+            let s = &samples[idx as usize];
+            let mean: [f32; ACT] = core::array::from_fn(|a| cache.y[a][t]);
+            let lp = log_prob(&mean, &policy.log_std, &s.action);
+            terms[j * TILE + t] = SampleTerms {
+                log_ratio: lp - s.log_prob,
+                reward_advantage: s.reward_advantage,
+                cost_advantage: s.cost_advantage,
+            };
+        }
+    }
+    let loss = objective.policy_loss(costs, &terms[..n], config.clip, &mut dlog_prob[..n]);
+
+    let grad = &mut **policy_grad;
+    grad.set_zero();
+    for (j, chunk) in order.chunks(TILE).enumerate() {
+        let cache = &actor_tiles[j];
+        let mut dy = [[0.0; TILE]; ACT];
+        for (t, &idx) in chunk.iter().enumerate() {
+            let s = &samples[idx as usize];
+            let mean: [f32; ACT] = core::array::from_fn(|a| cache.y[a][t]);
+            let (d_mean, d_log_std) = log_prob_grad(&mean, &policy.log_std, &s.action);
+            let d = dlog_prob[j * TILE + t];
+            for a in 0..ACT {
+                dy[a][t] = d * d_mean[a];
+                grad.log_std[a] += d * d_log_std[a];
+            }
+        }
+        policy
+            .mean
+            .backward_tile(cache, &dy, chunk.len(), &mut grad.mean, None);
+    }
+    // Entropy bonus: −c·H(π), ∂H/∂log_std_j = 1.
+    for g in grad.log_std.iter_mut() {
+        *g -= config.entropy_coef;
+    }
+    let ok = finite_step(
+        &mut agent.policy,
+        &mut agent.policy_opt,
+        grad,
+        config.max_grad_norm,
+    );
+    for ls in agent.policy.log_std.iter_mut() {
+        *ls = ls.clamp(config.log_std_min, config.log_std_max);
+    }
+    (loss, ok)
+}
+
+struct RolloutPass<const M: usize> {
+    kl: f32,
+    cost_surrogate: [f32; M],
+}
+
+/// Mean `KL(π_old ‖ π_θ)` and the cost surrogates over the whole rollout, in sample order.
+fn rollout_pass<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    policy: &GaussianPolicy<OBS, H, ACT>,
+    old_log_std: &[f32; ACT],
+    samples: &[Sample<OBS, ACT, M>],
+    clip: f32,
+    work: &mut Workspace<'_, OBS, H, ACT, M>,
+) -> RolloutPass<M> {
+    let cache = &mut work.actor_tiles[0];
+    let mut kl_sum = 0.0f64;
+    let mut cost_sum = [0.0f64; M];
+    let mut index = [0u32; TILE];
+    let mut start = 0;
+    while start < samples.len() {
+        let end = (start + TILE).min(samples.len());
+        for (t, slot) in index.iter_mut().enumerate().take(end - start) {
+            *slot = (start + t) as u32;
+        }
+        gather(samples, &index[..end - start], &mut cache.x);
+        policy.mean.forward_tile(cache);
+        for (t, s) in samples[start..end].iter().enumerate() {
+            let mean: [f32; ACT] = core::array::from_fn(|a| cache.y[a][t]);
+            kl_sum += kl(&s.mean, old_log_std, &mean, &policy.log_std) as f64;
+            let r = ratio(log_prob(&mean, &policy.log_std, &s.action) - s.log_prob);
+            for i in 0..M {
+                cost_sum[i] += clipped_max(r, s.cost_advantage[i], clip).0 as f64;
+            }
+        }
+        start = end;
+    }
+    let n = samples.len() as f64;
+    RolloutPass {
+        kl: (kl_sum / n) as f32,
+        cost_surrogate: cost_sum.map(|c| (c / n) as f32),
+    }
+}
