@@ -129,3 +129,44 @@ impl<const OBS: usize, const H: usize, const ACT: usize> Parameters
         f(&mut a.log_std, &b.log_std);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_prob_gradient_matches_central_differences() {
+        let mean = [0.3f32, -1.2, 0.8];
+        let log_std = [-0.5f32, 0.2, -1.0];
+        let action = [1.0f32, -0.4, 0.5];
+        let (d_mean, d_ls) = log_prob_grad(&mean, &log_std, &action);
+        let h = 1e-3;
+        for j in 0..3 {
+            let (mut up, mut down) = (mean, mean);
+            up[j] += h;
+            down[j] -= h;
+            let numeric = (log_prob(&up, &log_std, &action) - log_prob(&down, &log_std, &action)) / (2.0 * h);
+            assert!((numeric - d_mean[j]).abs() < 2e-3 * (1.0 + numeric.abs()));
+            let (mut up, mut down) = (log_std, log_std);
+            up[j] += h;
+            down[j] -= h;
+            let numeric = (log_prob(&mean, &up, &action) - log_prob(&mean, &down, &action)) / (2.0 * h);
+            assert!((numeric - d_ls[j]).abs() < 2e-3 * (1.0 + numeric.abs()));
+        }
+    }
+
+    #[test]
+    fn log_prob_entropy_and_kl_against_closed_forms() {
+        // Standard normal density at 0: −½ ln 2π per dimension.
+        assert!((log_prob(&[0.0, 0.0], &[0.0, 0.0], &[0.0, 0.0]) + 2.0 * HALF_LN_2PI).abs() < 1e-6);
+        let p = GaussianPolicy::<1, 2, 2> { mean: Mlp::zeroed(), log_std: [0.0, 1.0] };
+        // Entropy of N(0, σ²) is ½ ln(2πe σ²); its log-std derivative is 1 per dimension.
+        let want = 0.5 * libm::logf(2.0 * core::f32::consts::PI * core::f32::consts::E) * 2.0 + 1.0;
+        assert!((p.entropy() - want).abs() < 1e-5);
+        // KL(N(0,1) ‖ N(1,1)) = ½; KL(N(0,1) ‖ N(0,e²)) = 1 + 1/(2e²) − ½.
+        assert!((kl(&[0.0], &[0.0], &[1.0], &[0.0]) - 0.5).abs() < 1e-6);
+        let e2 = core::f32::consts::E * core::f32::consts::E;
+        assert!((kl(&[0.0], &[0.0], &[0.0], &[1.0]) - (1.0 + 0.5 / e2 - 0.5)).abs() < 1e-6);
+        assert!(kl(&[0.3], &[-0.2], &[0.3], &[-0.2]).abs() < 1e-6);
+    }
+}

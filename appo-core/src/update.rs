@@ -7,7 +7,9 @@
 
 use crate::agent::Agent;
 use crate::nn::{Mlp, MlpCache, Parameters, TILE, clip_grad_norm};
-use crate::objective::{CostEstimate, Multipliers, Objective, SampleTerms, clipped_max, ratio};
+use crate::objective::{
+    CostEstimate, Multipliers, Objective, PolicyLoss, SampleTerms, clipped_max, ratio,
+};
 use crate::policy::{GaussianPolicy, kl, log_prob, log_prob_grad};
 use crate::rng::Rng;
 use crate::rollout::Sample;
@@ -319,6 +321,22 @@ fn critic_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
     tile: &mut MlpCache<OBS, H, 1>,
     grad: &mut Mlp<OBS, H, 1>,
 ) -> (f32, bool) {
+    let loss = critic_gradient(critic, samples, order, target, config.critic_l2, tile, grad);
+    let ok = finite_step(critic, opt, grad, config.max_grad_norm);
+    (loss, ok)
+}
+
+/// Gradient of `mean_t (V(s_t) − target_t)² + l2·‖θ‖²` over `order`, written into `grad`;
+/// returns the MSE.
+pub fn critic_gradient<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    critic: &Mlp<OBS, H, 1>,
+    samples: &[Sample<OBS, ACT, M>],
+    order: &[u32],
+    target: impl Fn(&Sample<OBS, ACT, M>) -> f32,
+    l2: f32,
+    tile: &mut MlpCache<OBS, H, 1>,
+    grad: &mut Mlp<OBS, H, 1>,
+) -> f32 {
     let n = order.len() as f32;
     grad.set_zero();
     let mut loss = 0.0;
@@ -333,16 +351,15 @@ fn critic_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
         }
         critic.backward_tile(tile, &dy, chunk.len(), grad, None);
     }
-    if config.critic_l2 > 0.0 {
-        let c = 2.0 * config.critic_l2;
+    if l2 > 0.0 {
+        let c = 2.0 * l2;
         Mlp::zip2(grad, critic, &mut |g, p| {
             for (gi, &pi) in g.iter_mut().zip(p.iter()) {
                 *gi += c * pi;
             }
         });
     }
-    let ok = finite_step(critic, opt, grad, config.max_grad_norm);
-    (loss / n, ok)
+    loss / n
 }
 
 /// Clips and applies a gradient unless it is not finite.
@@ -369,18 +386,31 @@ fn policy_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
     costs: &CostEstimate<M>,
     config: &UpdateConfig,
     work: &mut Workspace<'_, OBS, H, ACT, M>,
-) -> (crate::objective::PolicyLoss<M>, bool) {
-    let Workspace {
-        order,
-        actor_tiles,
-        terms,
-        dlog_prob,
-        policy_grad,
-        ..
-    } = work;
+) -> (PolicyLoss<M>, bool) {
+    let loss = policy_gradient(&agent.policy, objective, samples, batch, costs, config, work);
+    let grad = &mut *work.policy_grad;
+    let ok = finite_step(&mut agent.policy, &mut agent.policy_opt, grad, config.max_grad_norm);
+    for ls in agent.policy.log_std.iter_mut() {
+        *ls = ls.clamp(config.log_std_min, config.log_std_max);
+    }
+    (loss, ok)
+}
+
+/// The policy loss of the minibatch `work.order[batch]` and its gradient, written into
+/// `work.policy_grad`: the objective gives `∂loss/∂ln π` per sample, and the chain rule runs
+/// through the Gaussian log-density into the log-std and, tile by tile, through the mean network.
+pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    policy: &GaussianPolicy<OBS, H, ACT>,
+    objective: &dyn Objective<M>,
+    samples: &[Sample<OBS, ACT, M>],
+    batch: core::ops::Range<usize>,
+    costs: &CostEstimate<M>,
+    config: &UpdateConfig,
+    work: &mut Workspace<'_, OBS, H, ACT, M>,
+) -> PolicyLoss<M> {
+    let Workspace { order, actor_tiles, terms, dlog_prob, policy_grad, .. } = work;
     let order = &order[batch];
     let n = order.len();
-    let policy = &agent.policy;
     // Forward every tile first: the APPO penalty needs the minibatch means before any gradient.
     for (j, chunk) in order.chunks(TILE).enumerate() {
         let cache = &mut actor_tiles[j];
@@ -397,7 +427,8 @@ fn policy_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
             };
         }
     }
-    let loss = objective.policy_loss(costs, &terms[..n], config.clip, &mut dlog_prob[..n]);
+    let mut loss = objective.policy_loss(costs, &terms[..n], config.clip, &mut dlog_prob[..n]);
+    loss.loss -= config.entropy_coef * policy.entropy();
 
     let grad = &mut **policy_grad;
     grad.set_zero();
@@ -414,24 +445,13 @@ fn policy_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
                 grad.log_std[a] += d * d_log_std[a];
             }
         }
-        policy
-            .mean
-            .backward_tile(cache, &dy, chunk.len(), &mut grad.mean, None);
+        policy.mean.backward_tile(cache, &dy, chunk.len(), &mut grad.mean, None);
     }
     // Entropy bonus: −c·H(π), ∂H/∂log_std_j = 1.
     for g in grad.log_std.iter_mut() {
         *g -= config.entropy_coef;
     }
-    let ok = finite_step(
-        &mut agent.policy,
-        &mut agent.policy_opt,
-        grad,
-        config.max_grad_norm,
-    );
-    for ls in agent.policy.log_std.iter_mut() {
-        *ls = ls.clamp(config.log_std_min, config.log_std_max);
-    }
-    (loss, ok)
+    loss
 }
 
 struct RolloutPass<const M: usize> {

@@ -122,3 +122,118 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::{Init, Parameters};
+    use crate::rng::Rng;
+
+    const N: usize = 5;
+
+    fn setup() -> (Mlp<3, 6, 2>, MlpCache<3, 6, 2>, Tile<2>) {
+        let mut rng = Rng::new(21);
+        let mlp = Mlp::init(Init::KaimingUniform, 1.0, &mut rng);
+        let mut cache = MlpCache::new();
+        let mut cot = [[0.0; TILE]; 2];
+        for t in 0..N {
+            for k in 0..3 {
+                cache.x[k][t] = 2.0 * rng.normal();
+            }
+            for o in 0..2 {
+                cot[o][t] = rng.normal();
+            }
+        }
+        (mlp, cache, cot)
+    }
+
+    /// `Σ_t Σ_o cot[o][t]·y[o][t]` in f64 over the valid samples.
+    fn objective(mlp: &Mlp<3, 6, 2>, cache: &MlpCache<3, 6, 2>, cot: &Tile<2>) -> f64 {
+        let mut sum = 0.0;
+        for t in 0..N {
+            let x = [cache.x[0][t], cache.x[1][t], cache.x[2][t]];
+            let y = mlp.forward(&x);
+            for o in 0..2 {
+                sum += cot[o][t] as f64 * y[o] as f64;
+            }
+        }
+        sum
+    }
+
+    #[test]
+    fn tile_forward_matches_single_sample_bits() {
+        let (mlp, mut cache, _) = setup();
+        mlp.forward_tile(&mut cache);
+        for t in 0..N {
+            let y = mlp.forward(&[cache.x[0][t], cache.x[1][t], cache.x[2][t]]);
+            for o in 0..2 {
+                assert_eq!(y[o].to_bits(), cache.y[o][t].to_bits());
+            }
+        }
+    }
+
+    /// Central differences, step 1e-3, for every weight, bias and input of the MLP (which covers
+    /// each dense layer's parameter and input gradients and the tanh derivative).
+    #[test]
+    fn gradients_match_central_differences() {
+        let (mlp, mut cache, cot) = setup();
+        mlp.forward_tile(&mut cache);
+        let mut grad = Mlp::zeroed();
+        let mut dx = [[0.0; TILE]; 3];
+        mlp.backward_tile(&cache, &cot, N, &mut grad, Some(&mut dx));
+
+        let mut analytic = [0.0f32; Mlp::<3, 6, 2>::PARAMS];
+        let mut pos = 0;
+        grad.visit(&mut |s| {
+            analytic[pos..pos + s.len()].copy_from_slice(s);
+            pos += s.len();
+        });
+        let h = 1e-3f32;
+        for p in 0..Mlp::<3, 6, 2>::PARAMS {
+            let eval = |delta: f32| {
+                let mut m = mlp.clone();
+                let mut idx = 0;
+                m.visit_mut(&mut |s| {
+                    for v in s.iter_mut() {
+                        if idx == p {
+                            *v += delta;
+                        }
+                        idx += 1;
+                    }
+                });
+                objective(&m, &cache, &cot)
+            };
+            let numeric = (eval(h) - eval(-h)) / (2.0 * h as f64);
+            let err = (numeric - analytic[p] as f64).abs();
+            assert!(err < 2e-3 * (1.0 + numeric.abs()), "param {p}: {} vs {numeric}", analytic[p]);
+        }
+        for t in 0..N {
+            for k in 0..3 {
+                let mut c = cache.clone();
+                c.x[k][t] += h;
+                let up = objective(&mlp, &c, &cot);
+                c.x[k][t] -= 2.0 * h;
+                let down = objective(&mlp, &c, &cot);
+                let numeric = (up - down) / (2.0 * h as f64);
+                assert!((numeric - dx[k][t] as f64).abs() < 2e-3 * (1.0 + numeric.abs()));
+            }
+        }
+    }
+
+    #[test]
+    fn padding_samples_contribute_nothing() {
+        let (mlp, mut cache, cot) = setup();
+        mlp.forward_tile(&mut cache);
+        let mut grad = Mlp::zeroed();
+        mlp.backward_tile(&cache, &cot, N, &mut grad, None);
+        // Garbage in the padding lanes of the input must not change the gradient.
+        let mut dirty = cache.clone();
+        for k in 0..3 {
+            dirty.x[k][N..].fill(1e3);
+        }
+        mlp.forward_tile(&mut dirty);
+        let mut grad2 = Mlp::zeroed();
+        mlp.backward_tile(&dirty, &cot, N, &mut grad2, None);
+        assert_eq!(grad, grad2);
+    }
+}
