@@ -22,6 +22,8 @@
 #![no_std]
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
+// Index loops mirror the subscripts of the equations they implement (W[o][k]·x[k]).
+#![allow(clippy::needless_range_loop)]
 
 pub mod agent;
 pub mod blob;

@@ -4,7 +4,7 @@
 //! `log π(a|s) = Σ_j [ −(a_j − μ_j)² / (2σ_j²) − ln σ_j − ½ ln 2π ]` with `σ_j = exp(log_std_j)`.
 
 use crate::math::{self, HALF_LN_2PI};
-use crate::nn::{Mlp, Parameters};
+use crate::nn::{Mlp, Parameters, Zip4};
 use crate::rng::Rng;
 
 /// A Gaussian policy over `ACT` actions given `OBS` (normalised) observations.
@@ -113,13 +113,7 @@ impl<const OBS: usize, const H: usize, const ACT: usize> Parameters
         f(&mut self.log_std);
     }
 
-    fn zip4(
-        a: &mut Self,
-        b: &Self,
-        c: &mut Self,
-        d: &mut Self,
-        f: &mut dyn FnMut(&mut [f32], &[f32], &mut [f32], &mut [f32]),
-    ) {
+    fn zip4(a: &mut Self, b: &Self, c: &mut Self, d: &mut Self, f: &mut Zip4<'_>) {
         Mlp::zip4(&mut a.mean, &b.mean, &mut c.mean, &mut d.mean, f);
         f(&mut a.log_std, &b.log_std, &mut c.log_std, &mut d.log_std);
     }
@@ -145,12 +139,14 @@ mod tests {
             let (mut up, mut down) = (mean, mean);
             up[j] += h;
             down[j] -= h;
-            let numeric = (log_prob(&up, &log_std, &action) - log_prob(&down, &log_std, &action)) / (2.0 * h);
+            let numeric =
+                (log_prob(&up, &log_std, &action) - log_prob(&down, &log_std, &action)) / (2.0 * h);
             assert!((numeric - d_mean[j]).abs() < 2e-3 * (1.0 + numeric.abs()));
             let (mut up, mut down) = (log_std, log_std);
             up[j] += h;
             down[j] -= h;
-            let numeric = (log_prob(&mean, &up, &action) - log_prob(&mean, &down, &action)) / (2.0 * h);
+            let numeric =
+                (log_prob(&mean, &up, &action) - log_prob(&mean, &down, &action)) / (2.0 * h);
             assert!((numeric - d_ls[j]).abs() < 2e-3 * (1.0 + numeric.abs()));
         }
     }
@@ -159,7 +155,10 @@ mod tests {
     fn log_prob_entropy_and_kl_against_closed_forms() {
         // Standard normal density at 0: −½ ln 2π per dimension.
         assert!((log_prob(&[0.0, 0.0], &[0.0, 0.0], &[0.0, 0.0]) + 2.0 * HALF_LN_2PI).abs() < 1e-6);
-        let p = GaussianPolicy::<1, 2, 2> { mean: Mlp::zeroed(), log_std: [0.0, 1.0] };
+        let p = GaussianPolicy::<1, 2, 2> {
+            mean: Mlp::zeroed(),
+            log_std: [0.0, 1.0],
+        };
         // Entropy of N(0, σ²) is ½ ln(2πe σ²); its log-std derivative is 1 per dimension.
         let want = 0.5 * libm::logf(2.0 * core::f32::consts::PI * core::f32::consts::E) * 2.0 + 1.0;
         assert!((p.entropy() - want).abs() < 1e-5);

@@ -6,7 +6,7 @@
 //! the same code runs with `Vec`s on the host and `static` arrays on a device.
 
 use crate::agent::Agent;
-use crate::nn::{Mlp, MlpCache, Parameters, TILE, clip_grad_norm};
+use crate::nn::{Mlp, MlpCache, Parameters, TILE, Tile, clip_grad_norm};
 use crate::objective::{
     CostEstimate, Multipliers, Objective, PolicyLoss, SampleTerms, clipped_max, ratio,
 };
@@ -94,14 +94,17 @@ impl core::error::Error for UpdateError {}
 pub struct Workspace<'a, const OBS: usize, const H: usize, const ACT: usize, const M: usize> {
     /// Sample order; at least as long as the rollout.
     pub order: &'a mut [u32],
+    /// The minibatch's observations, gathered once and shared by every network; at least
+    /// `ceil(minibatch / TILE)` tiles.
+    pub inputs: &'a mut [Tile<OBS>],
     /// Policy activations; at least `ceil(minibatch / TILE)` tiles.
-    pub actor_tiles: &'a mut [MlpCache<OBS, H, ACT>],
+    pub actor_tiles: &'a mut [MlpCache<H, ACT>],
     /// Per-sample objective inputs; at least `minibatch`.
     pub terms: &'a mut [SampleTerms<M>],
     /// Per-sample `∂loss/∂ln π`; at least `minibatch`.
     pub dlog_prob: &'a mut [f32],
     /// Critic activations of one tile.
-    pub critic_tile: &'a mut MlpCache<OBS, H, 1>,
+    pub critic_tile: &'a mut MlpCache<H, 1>,
     /// Policy gradient.
     pub policy_grad: &'a mut GaussianPolicy<OBS, H, ACT>,
     /// Critic gradient.
@@ -172,8 +175,12 @@ pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize
             let end = (start + config.minibatch).min(n);
             let batch = start..end;
             start = end;
-            let (order, tile, grad) = (
-                &work.order[batch.clone()],
+            let order = &work.order[batch.clone()];
+            for (chunk, x) in order.chunks(TILE).zip(work.inputs.iter_mut()) {
+                gather(samples, chunk, x);
+            }
+            let (inputs, tile, grad) = (
+                &*work.inputs,
                 &mut *work.critic_tile,
                 &mut *work.critic_grad,
             );
@@ -182,6 +189,7 @@ pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize
                 &mut agent.reward_opt,
                 samples,
                 order,
+                inputs,
                 |s| s.reward_return,
                 config,
                 tile,
@@ -195,6 +203,7 @@ pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize
                     &mut agent.cost_opts[i],
                     samples,
                     order,
+                    inputs,
                     |s| s.cost_return[i],
                     config,
                     tile,
@@ -286,6 +295,7 @@ fn check_workspace<const OBS: usize, const H: usize, const ACT: usize, const M: 
         }
     };
     need("order", n, work.order.len())?;
+    need("inputs", tiles_for(mb), work.inputs.len())?;
     need("actor_tiles", tiles_for(mb), work.actor_tiles.len())?;
     need("terms", mb, work.terms.len())?;
     need("dlog_prob", mb, work.dlog_prob.len())
@@ -316,40 +326,51 @@ fn critic_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
     opt: &mut crate::nn::Adam<Mlp<OBS, H, 1>>,
     samples: &[Sample<OBS, ACT, M>],
     order: &[u32],
+    inputs: &[Tile<OBS>],
     target: impl Fn(&Sample<OBS, ACT, M>) -> f32,
     config: &UpdateConfig,
-    tile: &mut MlpCache<OBS, H, 1>,
+    tile: &mut MlpCache<H, 1>,
     grad: &mut Mlp<OBS, H, 1>,
 ) -> (f32, bool) {
-    let loss = critic_gradient(critic, samples, order, target, config.critic_l2, tile, grad);
+    let loss = critic_gradient(
+        critic,
+        samples,
+        order,
+        inputs,
+        target,
+        config.critic_l2,
+        tile,
+        grad,
+    );
     let ok = finite_step(critic, opt, grad, config.max_grad_norm);
     (loss, ok)
 }
 
-/// Gradient of `mean_t (V(s_t) − target_t)² + l2·‖θ‖²` over `order`, written into `grad`;
-/// returns the MSE.
+/// Gradient of `mean_t (V(s_t) − target_t)² + l2·‖θ‖²` over `order` (whose observations
+/// `inputs` holds, gathered tile by tile), written into `grad`; returns the MSE.
+#[allow(clippy::too_many_arguments)]
 pub fn critic_gradient<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
     critic: &Mlp<OBS, H, 1>,
     samples: &[Sample<OBS, ACT, M>],
     order: &[u32],
+    inputs: &[Tile<OBS>],
     target: impl Fn(&Sample<OBS, ACT, M>) -> f32,
     l2: f32,
-    tile: &mut MlpCache<OBS, H, 1>,
+    tile: &mut MlpCache<H, 1>,
     grad: &mut Mlp<OBS, H, 1>,
 ) -> f32 {
     let n = order.len() as f32;
     grad.set_zero();
     let mut loss = 0.0;
-    for chunk in order.chunks(TILE) {
-        gather(samples, chunk, &mut tile.x);
-        critic.forward_tile(tile);
+    for (chunk, x) in order.chunks(TILE).zip(inputs.iter()) {
+        critic.forward_tile(x, tile);
         let mut dy = [[0.0; TILE]; 1];
         for (t, &idx) in chunk.iter().enumerate() {
             let err = tile.y[0][t] - target(&samples[idx as usize]);
             loss += err * err;
             dy[0][t] = 2.0 * err / n;
         }
-        critic.backward_tile(tile, &dy, chunk.len(), grad, None);
+        critic.backward_tile(x, tile, &dy, chunk.len(), grad, None);
     }
     if l2 > 0.0 {
         let c = 2.0 * l2;
@@ -387,17 +408,30 @@ fn policy_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
     config: &UpdateConfig,
     work: &mut Workspace<'_, OBS, H, ACT, M>,
 ) -> (PolicyLoss<M>, bool) {
-    let loss = policy_gradient(&agent.policy, objective, samples, batch, costs, config, work);
+    let loss = policy_gradient(
+        &agent.policy,
+        objective,
+        samples,
+        batch,
+        costs,
+        config,
+        work,
+    );
     let grad = &mut *work.policy_grad;
-    let ok = finite_step(&mut agent.policy, &mut agent.policy_opt, grad, config.max_grad_norm);
+    let ok = finite_step(
+        &mut agent.policy,
+        &mut agent.policy_opt,
+        grad,
+        config.max_grad_norm,
+    );
     for ls in agent.policy.log_std.iter_mut() {
         *ls = ls.clamp(config.log_std_min, config.log_std_max);
     }
     (loss, ok)
 }
 
-/// The policy loss of the minibatch `work.order[batch]` and its gradient, written into
-/// `work.policy_grad`: the objective gives `∂loss/∂ln π` per sample, and the chain rule runs
+/// The policy loss of the minibatch `work.order[batch]` (observations already gathered into
+/// `work.inputs`) and its gradient, written into `work.policy_grad`: the objective gives `∂loss/∂ln π` per sample, and the chain rule runs
 /// through the Gaussian log-density into the log-std and, tile by tile, through the mean network.
 pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
     policy: &GaussianPolicy<OBS, H, ACT>,
@@ -408,14 +442,21 @@ pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const
     config: &UpdateConfig,
     work: &mut Workspace<'_, OBS, H, ACT, M>,
 ) -> PolicyLoss<M> {
-    let Workspace { order, actor_tiles, terms, dlog_prob, policy_grad, .. } = work;
+    let Workspace {
+        order,
+        inputs,
+        actor_tiles,
+        terms,
+        dlog_prob,
+        policy_grad,
+        ..
+    } = work;
     let order = &order[batch];
     let n = order.len();
     // Forward every tile first: the APPO penalty needs the minibatch means before any gradient.
     for (j, chunk) in order.chunks(TILE).enumerate() {
         let cache = &mut actor_tiles[j];
-        gather(samples, chunk, &mut cache.x);
-        policy.mean.forward_tile(cache);
+        policy.mean.forward_tile(&inputs[j], cache);
         for (t, &idx) in chunk.iter().enumerate() {
             let s = &samples[idx as usize];
             let mean: [f32; ACT] = core::array::from_fn(|a| cache.y[a][t]);
@@ -445,7 +486,9 @@ pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const
                 grad.log_std[a] += d * d_log_std[a];
             }
         }
-        policy.mean.backward_tile(cache, &dy, chunk.len(), &mut grad.mean, None);
+        policy
+            .mean
+            .backward_tile(&inputs[j], cache, &dy, chunk.len(), &mut grad.mean, None);
     }
     // Entropy bonus: −c·H(π), ∂H/∂log_std_j = 1.
     for g in grad.log_std.iter_mut() {
@@ -468,6 +511,7 @@ fn rollout_pass<const OBS: usize, const H: usize, const ACT: usize, const M: usi
     work: &mut Workspace<'_, OBS, H, ACT, M>,
 ) -> RolloutPass<M> {
     let cache = &mut work.actor_tiles[0];
+    let x = &mut work.inputs[0];
     let mut kl_sum = 0.0f64;
     let mut cost_sum = [0.0f64; M];
     let mut index = [0u32; TILE];
@@ -477,8 +521,8 @@ fn rollout_pass<const OBS: usize, const H: usize, const ACT: usize, const M: usi
         for (t, slot) in index.iter_mut().enumerate().take(end - start) {
             *slot = (start + t) as u32;
         }
-        gather(samples, &index[..end - start], &mut cache.x);
-        policy.mean.forward_tile(cache);
+        gather(samples, &index[..end - start], x);
+        policy.mean.forward_tile(x, cache);
         for (t, s) in samples[start..end].iter().enumerate() {
             let mean: [f32; ACT] = core::array::from_fn(|a| cache.y[a][t]);
             kl_sum += kl(&s.mean, old_log_std, &mean, &policy.log_std) as f64;

@@ -10,9 +10,11 @@ use std::vec::Vec;
 use super::TwoContextBandit;
 use crate::agent::{Agent, AgentConfig};
 use crate::collect::collect;
-use crate::nn::{Mlp, MlpCache};
+use crate::nn::{Mlp, MlpCache, TILE};
 use crate::normalize::{Normalizer, RunningStats};
-use crate::objective::{Appo, AppoConfig, Lagrangian, LagrangianConfig, LambdaOptimizer, Objective, SampleTerms};
+use crate::objective::{
+    Appo, AppoConfig, Lagrangian, LagrangianConfig, LambdaOptimizer, Objective, SampleTerms,
+};
 use crate::policy::GaussianPolicy;
 use crate::rng::Rng;
 use crate::rollout::{GaeConfig, RolloutBuffer, Sample, normalize_advantages};
@@ -29,7 +31,12 @@ struct Curve {
 }
 
 fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
-    let config = AgentConfig { log_std_init: libm::logf(STD), actor_lr: 1e-3, critic_lr: 1e-3, ..Default::default() };
+    let config = AgentConfig {
+        log_std_init: libm::logf(STD),
+        actor_lr: 1e-3,
+        critic_lr: 1e-3,
+        ..Default::default()
+    };
     let mut agent = Agent::<2, 16, 1, 1>::new(&config, seed);
     let update_config = UpdateConfig {
         log_std_min: libm::logf(STD),
@@ -40,15 +47,23 @@ fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
     let mut rng = Rng::new(seed ^ 0xabcd);
     let mut storage = vec![Sample::<2, 1, 1>::ZERO; SAMPLES];
     let mut order = vec![0u32; SAMPLES];
+    let mut inputs = vec![[[0.0; TILE]; 2]; tiles_for(update_config.minibatch)];
     let mut tiles = vec![MlpCache::new(); tiles_for(update_config.minibatch)];
     let mut terms = vec![SampleTerms::default(); update_config.minibatch];
     let mut dlog_prob = vec![0.0; update_config.minibatch];
     let mut critic_tile = MlpCache::new();
-    let mut policy_grad = GaussianPolicy { mean: Mlp::zeroed(), log_std: [0.0] };
+    let mut policy_grad = GaussianPolicy {
+        mean: Mlp::zeroed(),
+        log_std: [0.0],
+    };
     let mut critic_grad = Mlp::zeroed();
     let normalizer = Normalizer::identity();
     let mut episode = 0u64;
-    let mut curve = Curve { cost: Vec::new(), ret: Vec::new(), lambda: Vec::new() };
+    let mut curve = Curve {
+        cost: Vec::new(),
+        ret: Vec::new(),
+        lambda: Vec::new(),
+    };
     for _ in 0..epochs {
         let mut buffer = RolloutBuffer::new(&mut storage, GaeConfig::default());
         let mut stats = RunningStats::new();
@@ -56,14 +71,23 @@ fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
             episode += 1;
             seed.wrapping_mul(1_000_003).wrapping_add(episode)
         };
-        let log = collect(&mut env, &agent, &normalizer, &mut buffer, &mut rng, &mut next_seed, &mut stats)
-            .unwrap();
+        let log = collect(
+            &mut env,
+            &agent,
+            &normalizer,
+            &mut buffer,
+            &mut rng,
+            &mut next_seed,
+            &mut stats,
+        )
+        .unwrap();
         let costs = log.cost_estimate([LIMIT], 1.0);
         curve.cost.push(costs.episode_cost[0]);
         curve.ret.push(log.mean_return());
         normalize_advantages(&mut storage);
         let mut work = Workspace {
             order: &mut order,
+            inputs: &mut inputs,
             actor_tiles: &mut tiles,
             terms: &mut terms,
             dlog_prob: &mut dlog_prob,
@@ -71,7 +95,16 @@ fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
             policy_grad: &mut policy_grad,
             critic_grad: &mut critic_grad,
         };
-        let stats = update(&mut agent, objective, &storage, &costs, &update_config, &mut rng, &mut work).unwrap();
+        let stats = update(
+            &mut agent,
+            objective,
+            &storage,
+            &costs,
+            &update_config,
+            &mut rng,
+            &mut work,
+        )
+        .unwrap();
         curve.lambda.push(stats.multipliers.lambda[0]);
     }
     curve
@@ -79,7 +112,11 @@ fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
 
 /// Largest overshoot above b, and mean |J_c − b| after the cost first reaches b.
 fn overshoot_and_oscillation(curve: &Curve) -> (f32, f32, usize) {
-    let first = curve.cost.iter().position(|&c| c >= LIMIT).unwrap_or(curve.cost.len());
+    let first = curve
+        .cost
+        .iter()
+        .position(|&c| c >= LIMIT)
+        .unwrap_or(curve.cost.len());
     let after = &curve.cost[first..];
     let over = after.iter().fold(0.0f32, |m, &c| m.max(c - LIMIT));
     let osc = after.iter().map(|c| (c - LIMIT).abs()).sum::<f32>() / after.len().max(1) as f32;
@@ -94,7 +131,13 @@ fn tail_mean(v: &[f32], n: usize) -> f32 {
 #[test]
 fn appo_converges_to_the_constrained_optimum() {
     let optimum = TwoContextBandit::optimum(LIMIT, STD);
-    let mut appo = Appo::<1>::new(AppoConfig { sigma_init: 1.0, rho: 1.05, sigma_max: 20.0, ..Default::default() }).unwrap();
+    let mut appo = Appo::<1>::new(AppoConfig {
+        sigma_init: 1.0,
+        rho: 1.05,
+        sigma_max: 20.0,
+        ..Default::default()
+    })
+    .unwrap();
     let curve = train(&mut appo, 150, 1);
     let cost = tail_mean(&curve.cost, 30);
     let ret = tail_mean(&curve.ret, 30);
@@ -105,7 +148,10 @@ fn appo_converges_to_the_constrained_optimum() {
         appo.multipliers().sigma
     );
     assert!((cost - LIMIT).abs() < 0.05 * LIMIT, "cost {cost}");
-    assert!((ret - optimum.episode_return).abs() < 0.05 * optimum.episode_return, "return {ret}");
+    assert!(
+        (ret - optimum.episode_return).abs() < 0.05 * optimum.episode_return,
+        "return {ret}"
+    );
 }
 
 /// The paper's central claim, measured at one λ learning rate η: PDO steps λ by η·(J_c − b),
@@ -121,8 +167,13 @@ fn appo_and_pdo_overshoot_at_the_same_multiplier_rate() {
             lambda_max: 100.0,
             optimizer: LambdaOptimizer::Sgd,
         });
-        let mut appo =
-            Appo::<1>::new(AppoConfig { sigma_init: eta, rho: 1.0, sigma_max: eta, ..Default::default() }).unwrap();
+        let mut appo = Appo::<1>::new(AppoConfig {
+            sigma_init: eta,
+            rho: 1.0,
+            sigma_max: eta,
+            ..Default::default()
+        })
+        .unwrap();
         let pdo_curve = train(&mut pdo, 150, 2);
         let appo_curve = train(&mut appo, 150, 2);
         let (po, pos, pf) = overshoot_and_oscillation(&pdo_curve);

@@ -53,7 +53,8 @@ impl<P: Parameters> Adam<P> {
     }
 
     /// One step: `m ← β1 m + (1−β1) g`, `v ← β2 v + (1−β2) g²`,
-    /// `p ← p − (lr / (1−β1^t)) · m / (√v / √(1−β2^t) + ε)`.
+    /// `p ← p − (lr / (1−β1^t)) · m / (√v · (1/√(1−β2^t)) + ε)` (PyTorch divides by
+    /// `√(1−β2^t)`; multiplying by its reciprocal saves a division per parameter).
     pub fn step(&mut self, params: &mut P, grad: &P) {
         self.step += 1;
         let AdamConfig {
@@ -65,13 +66,13 @@ impl<P: Parameters> Adam<P> {
         let bias1 = 1.0 - math::pow(beta1, self.step as f32);
         let bias2 = 1.0 - math::pow(beta2, self.step as f32);
         let step_size = lr / bias1;
-        let bias2_sqrt = math::sqrt(bias2);
+        let inv_bias2_sqrt = 1.0 / math::sqrt(bias2);
         P::zip4(params, grad, &mut self.m, &mut self.v, &mut |p, g, m, v| {
             for i in 0..p.len() {
                 let gi = g[i];
                 m[i] = beta1 * m[i] + (1.0 - beta1) * gi;
                 v[i] = beta2 * v[i] + (1.0 - beta2) * gi * gi;
-                let denom = math::sqrt(v[i]) / bias2_sqrt + eps;
+                let denom = math::sqrt(v[i]) * inv_bias2_sqrt + eps;
                 p[i] -= step_size * m[i] / denom;
             }
         });

@@ -2,6 +2,9 @@
 
 use super::{TILE, Tile};
 
+/// Outputs (forward) or inputs (backward) that share one pass over the other dimension.
+const BLOCK: usize = 4;
+
 /// A dense layer from `I` inputs to `O` outputs. `weight[o][k]` multiplies input `k` for output
 /// `o`; the layout is row-major (out × in), as in PyTorch's `nn.Linear`.
 #[derive(Clone, Debug, PartialEq)]
@@ -34,18 +37,38 @@ impl<const I: usize, const O: usize> Dense<I, O> {
     }
 
     /// A tile of samples; each sample gets exactly the operations of [`Dense::forward`].
+    /// Outputs go [`BLOCK`] at a time: each loaded input row feeds that many independent
+    /// accumulators (enough to hide the adder's latency on a wide core).
     pub fn forward_tile(&self, x: &Tile<I>, y: &mut Tile<O>) {
-        for o in 0..O {
+        let mut o = 0;
+        while o + BLOCK <= O {
+            let mut acc = [[0.0f32; TILE]; BLOCK];
+            for b in 0..BLOCK {
+                acc[b] = [self.bias[o + b]; TILE];
+            }
+            for k in 0..I {
+                let xk = &x[k];
+                for b in 0..BLOCK {
+                    let w = self.weight[o + b][k];
+                    for t in 0..TILE {
+                        acc[b][t] += w * xk[t];
+                    }
+                }
+            }
+            y[o..o + BLOCK].copy_from_slice(&acc);
+            o += BLOCK;
+        }
+        while o < O {
             let row = &self.weight[o];
             let mut acc = [self.bias[o]; TILE];
             for k in 0..I {
                 let w = row[k];
-                let xk = &x[k];
                 for t in 0..TILE {
-                    acc[t] += w * xk[t];
+                    acc[t] += w * x[k][t];
                 }
             }
             y[o] = acc;
+            o += 1;
         }
     }
 
@@ -60,34 +83,70 @@ impl<const I: usize, const O: usize> Dense<I, O> {
                 xs[t][k] = x[k][t];
             }
         }
-        for o in 0..O {
+        let mut o = 0;
+        while o + 2 <= O {
+            let mut rows = [grad.weight[o], grad.weight[o + 1]];
+            for t in 0..n {
+                let xt = &xs[t];
+                for b in 0..2 {
+                    let d = dy[o + b][t];
+                    for k in 0..I {
+                        rows[b][k] += d * xt[k];
+                    }
+                }
+            }
+            grad.weight[o] = rows[0];
+            grad.weight[o + 1] = rows[1];
+            o += 2;
+        }
+        while o < O {
             let row = &mut grad.weight[o];
-            let mut bias = grad.bias[o];
             for t in 0..n {
                 let d = dy[o][t];
-                let xt = &xs[t];
                 for k in 0..I {
-                    row[k] += d * xt[k];
+                    row[k] += d * xs[t][k];
                 }
-                bias += d;
+            }
+            o += 1;
+        }
+        for o in 0..O {
+            let mut bias = grad.bias[o];
+            for t in 0..n {
+                bias += dy[o][t];
             }
             grad.bias[o] = bias;
         }
     }
 
     /// Gradient with respect to the inputs: `dx[k][t] = Σ_o W[o][k]·dy[o][t]`, in `o` order.
+    /// Inputs go [`BLOCK`] at a time so each loaded `dy` row feeds that many accumulators.
     pub fn backward_input(&self, dy: &Tile<O>, dx: &mut Tile<I>) {
-        *dx = [[0.0; TILE]; I];
-        for o in 0..O {
-            let row = &self.weight[o];
-            let d = &dy[o];
-            for k in 0..I {
-                let w = row[k];
-                let dxk = &mut dx[k];
-                for t in 0..TILE {
-                    dxk[t] += w * d[t];
+        let mut k = 0;
+        while k + BLOCK <= I {
+            let mut acc = [[0.0f32; TILE]; BLOCK];
+            for o in 0..O {
+                let d = &dy[o];
+                let w = &self.weight[o];
+                for b in 0..BLOCK {
+                    let wb = w[k + b];
+                    for t in 0..TILE {
+                        acc[b][t] += wb * d[t];
+                    }
                 }
             }
+            dx[k..k + BLOCK].copy_from_slice(&acc);
+            k += BLOCK;
+        }
+        while k < I {
+            let mut acc = [0.0f32; TILE];
+            for o in 0..O {
+                let w = self.weight[o][k];
+                for t in 0..TILE {
+                    acc[t] += w * dy[o][t];
+                }
+            }
+            dx[k] = acc;
+            k += 1;
         }
     }
 }

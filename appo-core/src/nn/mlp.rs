@@ -14,11 +14,10 @@ pub struct Mlp<const I: usize, const H: usize, const O: usize> {
     pub l3: Dense<H, O>,
 }
 
-/// Activations of one tile kept for the backward pass.
+/// Activations of one tile kept for the backward pass (the inputs are the caller's, so several
+/// networks can share one gathered input tile).
 #[derive(Clone, Debug)]
-pub struct MlpCache<const I: usize, const H: usize, const O: usize> {
-    /// Inputs.
-    pub x: Tile<I>,
+pub struct MlpCache<const H: usize, const O: usize> {
     /// First hidden layer after tanh.
     pub h1: Tile<H>,
     /// Second hidden layer after tanh.
@@ -27,11 +26,10 @@ pub struct MlpCache<const I: usize, const H: usize, const O: usize> {
     pub y: Tile<O>,
 }
 
-impl<const I: usize, const H: usize, const O: usize> MlpCache<I, H, O> {
+impl<const H: usize, const O: usize> MlpCache<H, O> {
     /// A zeroed cache.
     pub const fn new() -> Self {
         Self {
-            x: [[0.0; TILE]; I],
             h1: [[0.0; TILE]; H],
             h2: [[0.0; TILE]; H],
             y: [[0.0; TILE]; O],
@@ -39,7 +37,7 @@ impl<const I: usize, const H: usize, const O: usize> MlpCache<I, H, O> {
     }
 }
 
-impl<const I: usize, const H: usize, const O: usize> Default for MlpCache<I, H, O> {
+impl<const H: usize, const O: usize> Default for MlpCache<H, O> {
     fn default() -> Self {
         Self::new()
     }
@@ -88,9 +86,9 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
         y
     }
 
-    /// A tile of samples (`cache.x` must hold the inputs); fills the rest of `cache`.
-    pub fn forward_tile(&self, cache: &mut MlpCache<I, H, O>) {
-        self.l1.forward_tile(&cache.x, &mut cache.h1);
+    /// A tile of samples `x`; fills `cache`.
+    pub fn forward_tile(&self, x: &Tile<I>, cache: &mut MlpCache<H, O>) {
+        self.l1.forward_tile(x, &mut cache.h1);
         tanh_in_place(&mut cache.h1);
         self.l2.forward_tile(&cache.h1, &mut cache.h2);
         tanh_in_place(&mut cache.h2);
@@ -102,7 +100,8 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
     /// `dx` when given. `dy` must be zero for samples `n..TILE`.
     pub fn backward_tile(
         &self,
-        cache: &MlpCache<I, H, O>,
+        x: &Tile<I>,
+        cache: &MlpCache<H, O>,
         dy: &Tile<O>,
         n: usize,
         grad: &mut Self,
@@ -116,7 +115,7 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
         let mut d1 = [[0.0; TILE]; H];
         self.l2.backward_input(&d2, &mut d1);
         tanh_backward(&cache.h1, &mut d1);
-        self.l1.backward_params(&cache.x, &d1, n, &mut grad.l1);
+        self.l1.backward_params(x, &d1, n, &mut grad.l1);
         if let Some(dx) = dx {
             self.l1.backward_input(&d1, dx);
         }
@@ -131,10 +130,18 @@ mod tests {
 
     const N: usize = 5;
 
-    fn setup() -> (Mlp<3, 6, 2>, MlpCache<3, 6, 2>, Tile<2>) {
+    struct Case {
+        x: Tile<3>,
+        cache: MlpCache<6, 2>,
+    }
+
+    fn setup() -> (Mlp<3, 6, 2>, Case, Tile<2>) {
         let mut rng = Rng::new(21);
         let mlp = Mlp::init(Init::KaimingUniform, 1.0, &mut rng);
-        let mut cache = MlpCache::new();
+        let mut cache = Case {
+            x: [[0.0; TILE]; 3],
+            cache: MlpCache::new(),
+        };
         let mut cot = [[0.0; TILE]; 2];
         for t in 0..N {
             for k in 0..3 {
@@ -148,7 +155,7 @@ mod tests {
     }
 
     /// `Σ_t Σ_o cot[o][t]·y[o][t]` in f64 over the valid samples.
-    fn objective(mlp: &Mlp<3, 6, 2>, cache: &MlpCache<3, 6, 2>, cot: &Tile<2>) -> f64 {
+    fn objective(mlp: &Mlp<3, 6, 2>, cache: &Case, cot: &Tile<2>) -> f64 {
         let mut sum = 0.0;
         for t in 0..N {
             let x = [cache.x[0][t], cache.x[1][t], cache.x[2][t]];
@@ -163,11 +170,11 @@ mod tests {
     #[test]
     fn tile_forward_matches_single_sample_bits() {
         let (mlp, mut cache, _) = setup();
-        mlp.forward_tile(&mut cache);
+        mlp.forward_tile(&cache.x, &mut cache.cache);
         for t in 0..N {
             let y = mlp.forward(&[cache.x[0][t], cache.x[1][t], cache.x[2][t]]);
             for o in 0..2 {
-                assert_eq!(y[o].to_bits(), cache.y[o][t].to_bits());
+                assert_eq!(y[o].to_bits(), cache.cache.y[o][t].to_bits());
             }
         }
     }
@@ -177,10 +184,10 @@ mod tests {
     #[test]
     fn gradients_match_central_differences() {
         let (mlp, mut cache, cot) = setup();
-        mlp.forward_tile(&mut cache);
+        mlp.forward_tile(&cache.x, &mut cache.cache);
         let mut grad = Mlp::zeroed();
         let mut dx = [[0.0; TILE]; 3];
-        mlp.backward_tile(&cache, &cot, N, &mut grad, Some(&mut dx));
+        mlp.backward_tile(&cache.x, &cache.cache, &cot, N, &mut grad, Some(&mut dx));
 
         let mut analytic = [0.0f32; Mlp::<3, 6, 2>::PARAMS];
         let mut pos = 0;
@@ -205,11 +212,18 @@ mod tests {
             };
             let numeric = (eval(h) - eval(-h)) / (2.0 * h as f64);
             let err = (numeric - analytic[p] as f64).abs();
-            assert!(err < 2e-3 * (1.0 + numeric.abs()), "param {p}: {} vs {numeric}", analytic[p]);
+            assert!(
+                err < 2e-3 * (1.0 + numeric.abs()),
+                "param {p}: {} vs {numeric}",
+                analytic[p]
+            );
         }
         for t in 0..N {
             for k in 0..3 {
-                let mut c = cache.clone();
+                let mut c = Case {
+                    x: cache.x,
+                    cache: cache.cache.clone(),
+                };
                 c.x[k][t] += h;
                 let up = objective(&mlp, &c, &cot);
                 c.x[k][t] -= 2.0 * h;
@@ -223,17 +237,20 @@ mod tests {
     #[test]
     fn padding_samples_contribute_nothing() {
         let (mlp, mut cache, cot) = setup();
-        mlp.forward_tile(&mut cache);
+        mlp.forward_tile(&cache.x, &mut cache.cache);
         let mut grad = Mlp::zeroed();
-        mlp.backward_tile(&cache, &cot, N, &mut grad, None);
+        mlp.backward_tile(&cache.x, &cache.cache, &cot, N, &mut grad, None);
         // Garbage in the padding lanes of the input must not change the gradient.
-        let mut dirty = cache.clone();
+        let mut dirty = Case {
+            x: cache.x,
+            cache: cache.cache.clone(),
+        };
         for k in 0..3 {
             dirty.x[k][N..].fill(1e3);
         }
-        mlp.forward_tile(&mut dirty);
+        mlp.forward_tile(&dirty.x, &mut dirty.cache);
         let mut grad2 = Mlp::zeroed();
-        mlp.backward_tile(&dirty, &cot, N, &mut grad2, None);
+        mlp.backward_tile(&dirty.x, &dirty.cache, &cot, N, &mut grad2, None);
         assert_eq!(grad, grad2);
     }
 }

@@ -3,6 +3,9 @@
 use super::{Dense, Mlp};
 use crate::math;
 
+/// Visitor of four matching tensors: parameters, gradient, first and second moment.
+pub type Zip4<'f> = dyn FnMut(&mut [f32], &[f32], &mut [f32], &mut [f32]) + 'f;
+
 /// Something made of `f32` parameter tensors, visited as flat slices in one fixed order.
 pub trait Parameters: Sized {
     /// The same shape with every value zero (for gradients and optimiser moments).
@@ -16,13 +19,7 @@ pub trait Parameters: Sized {
 
     /// Visits matching tensors of four values of the same shape in lockstep (parameters,
     /// gradient, first and second moment).
-    fn zip4(
-        a: &mut Self,
-        b: &Self,
-        c: &mut Self,
-        d: &mut Self,
-        f: &mut dyn FnMut(&mut [f32], &[f32], &mut [f32], &mut [f32]),
-    );
+    fn zip4(a: &mut Self, b: &Self, c: &mut Self, d: &mut Self, f: &mut Zip4<'_>);
 
     /// Visits matching tensors of two values of the same shape in lockstep.
     fn zip2(a: &mut Self, b: &Self, f: &mut dyn FnMut(&mut [f32], &[f32]));
@@ -55,13 +52,7 @@ impl<const I: usize, const O: usize> Parameters for Dense<I, O> {
         f(&mut self.bias);
     }
 
-    fn zip4(
-        a: &mut Self,
-        b: &Self,
-        c: &mut Self,
-        d: &mut Self,
-        f: &mut dyn FnMut(&mut [f32], &[f32], &mut [f32], &mut [f32]),
-    ) {
+    fn zip4(a: &mut Self, b: &Self, c: &mut Self, d: &mut Self, f: &mut Zip4<'_>) {
         f(
             a.weight.as_flattened_mut(),
             b.weight.as_flattened(),
@@ -94,13 +85,7 @@ impl<const I: usize, const H: usize, const O: usize> Parameters for Mlp<I, H, O>
         self.l3.visit_mut(f);
     }
 
-    fn zip4(
-        a: &mut Self,
-        b: &Self,
-        c: &mut Self,
-        d: &mut Self,
-        f: &mut dyn FnMut(&mut [f32], &[f32], &mut [f32], &mut [f32]),
-    ) {
+    fn zip4(a: &mut Self, b: &Self, c: &mut Self, d: &mut Self, f: &mut Zip4<'_>) {
         Dense::zip4(&mut a.l1, &b.l1, &mut c.l1, &mut d.l1, f);
         Dense::zip4(&mut a.l2, &b.l2, &mut c.l2, &mut d.l2, f);
         Dense::zip4(&mut a.l3, &b.l3, &mut c.l3, &mut d.l3, f);
