@@ -539,3 +539,317 @@ fn rollout_pass<const OBS: usize, const H: usize, const ACT: usize, const M: usi
         cost_surrogate: cost_sum.map(|c| (c / n) as f32),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use std::vec;
+    use std::vec::Vec;
+
+    use super::*;
+    use crate::agent::AgentConfig;
+    use crate::objective::{Appo, AppoConfig, Lagrangian, LagrangianConfig, PolicyLoss, Ppo};
+
+    const OBS: usize = 3;
+    const H: usize = 5;
+    const ACT: usize = 2;
+    const N: usize = 20;
+
+    struct Fixture {
+        agent: Agent<OBS, H, ACT, 1>,
+        samples: Vec<Sample<OBS, ACT, 1>>,
+        order: Vec<u32>,
+        inputs: Vec<Tile<OBS>>,
+        tiles: Vec<MlpCache<H, ACT>>,
+        terms: Vec<SampleTerms<1>>,
+        dlog_prob: Vec<f32>,
+        critic_tile: MlpCache<H, 1>,
+        policy_grad: GaussianPolicy<OBS, H, ACT>,
+        critic_grad: Mlp<OBS, H, 1>,
+    }
+
+    impl Fixture {
+        fn new() -> Self {
+            let agent = Agent::new(
+                &AgentConfig {
+                    policy_output_gain: 1.0,
+                    ..Default::default()
+                },
+                4,
+            );
+            let mut rng = Rng::new(8);
+            let mut samples = vec![Sample::ZERO; N];
+            // Behaviour policy = a perturbed copy, so ratios spread in and out of the clip range.
+            let mut behaviour = agent.policy.clone();
+            behaviour.visit_mut(&mut |s| s.iter_mut().for_each(|v| *v += 0.3 * rng.normal()));
+            for s in samples.iter_mut() {
+                s.obs = core::array::from_fn(|_| rng.normal());
+                let (a, mean, lp) = behaviour.sample(&s.obs, &mut rng);
+                (s.action, s.mean, s.log_prob) = (a, mean, lp);
+                s.reward_advantage = rng.normal();
+                s.cost_advantage = [rng.normal()];
+                s.reward_return = rng.normal();
+                s.cost_return = [rng.normal()];
+            }
+            let tiles = tiles_for(N);
+            Self {
+                agent,
+                samples,
+                order: (0..N as u32).collect(),
+                inputs: vec![[[0.0; TILE]; OBS]; tiles],
+                tiles: vec![MlpCache::new(); tiles],
+                terms: vec![SampleTerms::default(); N],
+                dlog_prob: vec![0.0; N],
+                critic_tile: MlpCache::new(),
+                policy_grad: GaussianPolicy::zeroed_like(),
+                critic_grad: Mlp::zeroed(),
+            }
+        }
+
+        /// Loss and flattened gradient of `objective` at `policy`.
+        fn gradient(
+            &mut self,
+            policy: &GaussianPolicy<OBS, H, ACT>,
+            objective: &dyn Objective<1>,
+            costs: &CostEstimate<1>,
+        ) -> (PolicyLoss<1>, Vec<f32>) {
+            for (chunk, x) in self.order.chunks(TILE).zip(self.inputs.iter_mut()) {
+                gather(&self.samples, chunk, x);
+            }
+            let mut work = Workspace {
+                order: &mut self.order,
+                inputs: &mut self.inputs,
+                actor_tiles: &mut self.tiles,
+                terms: &mut self.terms,
+                dlog_prob: &mut self.dlog_prob,
+                critic_tile: &mut self.critic_tile,
+                policy_grad: &mut self.policy_grad,
+                critic_grad: &mut self.critic_grad,
+            };
+            let config = UpdateConfig::default();
+            let loss = policy_gradient(
+                policy,
+                objective,
+                &self.samples,
+                0..N,
+                costs,
+                &config,
+                &mut work,
+            );
+            let mut flat = Vec::new();
+            self.policy_grad.visit(&mut |s| flat.extend_from_slice(s));
+            (loss, flat)
+        }
+    }
+
+    /// The minibatch mean of the cost surrogate alone, as an objective: its gradient is ∇L_c.
+    struct CostSurrogate;
+
+    impl Objective<1> for CostSurrogate {
+        fn name(&self) -> &'static str {
+            "cost-surrogate"
+        }
+        fn policy_loss(
+            &self,
+            costs: &CostEstimate<1>,
+            samples: &[SampleTerms<1>],
+            clip: f32,
+            d: &mut [f32],
+        ) -> PolicyLoss<1> {
+            let _ = costs;
+            let n = samples.len() as f32;
+            let mut out = PolicyLoss::default();
+            for (s, d) in samples.iter().zip(d.iter_mut()) {
+                let r = ratio(s.log_ratio);
+                let (v, dv) = clipped_max(r, s.cost_advantage[0], clip);
+                out.loss += v / n;
+                *d = dv * r / n;
+            }
+            out
+        }
+        fn multipliers(&self) -> Multipliers<1> {
+            Multipliers::new(0.0, 0.0)
+        }
+        fn set_multipliers(&mut self, _: Multipliers<1>) {}
+    }
+
+    /// Eq. (10) through the whole network: ∇L_APPO = −∇L_R + (λ + σφ)₊ ∇L_c, with the
+    /// penalty active and inactive.
+    #[test]
+    fn appo_parameter_gradient_is_reward_gradient_plus_weighted_cost_gradient() {
+        let mut f = Fixture::new();
+        let policy = f.agent.policy.clone();
+        for (episode_cost, lambda, sigma) in [
+            (40.0f32, 0.5f32, 2.0f32),
+            (0.0, 0.0, 2.0),
+            (24.0, 3.0, 10.0),
+        ] {
+            let costs = CostEstimate {
+                episode_cost: [episode_cost],
+                limit: [25.0],
+                horizon: 10.0,
+            };
+            let mut appo = Appo::<1>::new(AppoConfig {
+                sigma_init: sigma,
+                ..Default::default()
+            })
+            .unwrap();
+            let mut m = appo.multipliers();
+            m.lambda = [lambda];
+            appo.set_multipliers(m);
+            let (loss, g_appo) = f.gradient(&policy, &appo, &costs);
+            let (_, g_reward) = f.gradient(&policy, &Ppo, &costs);
+            let (_, g_cost) = f.gradient(&policy, &CostSurrogate, &costs);
+            let phi = loss.cost_surrogate[0] + costs.step_gap()[0];
+            let weight = (lambda + sigma * phi).max(0.0);
+            for i in 0..g_appo.len() {
+                let want = g_reward[i] + weight * g_cost[i];
+                assert!(
+                    (g_appo[i] - want).abs() < 1e-5 * (1.0 + want.abs()),
+                    "param {i}: {} vs {want}",
+                    g_appo[i]
+                );
+            }
+        }
+    }
+
+    /// Central differences of each objective's minibatch loss with respect to every policy
+    /// parameter (weights, biases, log-std), through the Gaussian and the MLP.
+    #[test]
+    fn policy_gradients_match_central_differences() {
+        let mut f = Fixture::new();
+        let policy = f.agent.policy.clone();
+        let costs = CostEstimate {
+            episode_cost: [30.0],
+            limit: [25.0],
+            horizon: 10.0,
+        };
+        let mut pdo = Lagrangian::<1>::new(LagrangianConfig::default());
+        let mut m = pdo.multipliers();
+        m.lambda = [0.7];
+        pdo.set_multipliers(m);
+        let appo = Appo::<1>::new(AppoConfig {
+            sigma_init: 3.0,
+            lambda_init: 0.2,
+            ..Default::default()
+        })
+        .unwrap();
+        let objectives: [&dyn Objective<1>; 3] = [&appo, &pdo, &Ppo];
+        for objective in objectives {
+            let (_, analytic) = f.gradient(&policy, objective, &costs);
+            let count = analytic.len();
+            for p in 0..count {
+                let h = 1e-3f32;
+                let mut shifted = |delta: f32| {
+                    let mut q = policy.clone();
+                    let mut idx = 0;
+                    q.visit_mut(&mut |s| {
+                        for v in s.iter_mut() {
+                            if idx == p {
+                                *v += delta;
+                            }
+                            idx += 1;
+                        }
+                    });
+                    f.gradient(&q, objective, &costs).0.loss as f64
+                };
+                let numeric = (shifted(h) - shifted(-h)) / (2.0 * h as f64);
+                let err = (numeric - analytic[p] as f64).abs();
+                assert!(
+                    err < 3e-3 * (1.0 + numeric.abs()),
+                    "{} param {p}: {} vs {numeric}",
+                    objective.name(),
+                    analytic[p]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn update_runs_is_deterministic_and_reports_bad_workspace() {
+        let run = || {
+            let mut f = Fixture::new();
+            let mut appo = Appo::<1>::new(AppoConfig::default()).unwrap();
+            let costs = CostEstimate {
+                episode_cost: [30.0],
+                limit: [25.0],
+                horizon: 10.0,
+            };
+            let config = UpdateConfig {
+                minibatch: 8,
+                ..Default::default()
+            };
+            let mut rng = Rng::new(1);
+            let mut work = Workspace {
+                order: &mut f.order,
+                inputs: &mut f.inputs,
+                actor_tiles: &mut f.tiles,
+                terms: &mut f.terms,
+                dlog_prob: &mut f.dlog_prob,
+                critic_tile: &mut f.critic_tile,
+                policy_grad: &mut f.policy_grad,
+                critic_grad: &mut f.critic_grad,
+            };
+            let stats = update(
+                &mut f.agent,
+                &mut appo,
+                &f.samples,
+                &costs,
+                &config,
+                &mut rng,
+                &mut work,
+            )
+            .unwrap();
+            let short = update(
+                &mut f.agent,
+                &mut appo,
+                &f.samples,
+                &costs,
+                &UpdateConfig {
+                    minibatch: 0,
+                    ..config
+                },
+                &mut rng,
+                &mut work,
+            );
+            assert_eq!(short, Err(UpdateError::ZeroMinibatch));
+            assert_eq!(
+                update(
+                    &mut f.agent,
+                    &mut appo,
+                    &[],
+                    &costs,
+                    &config,
+                    &mut rng,
+                    &mut work
+                ),
+                Err(UpdateError::Empty)
+            );
+            let mut few = [0u32; 3];
+            work.order = &mut few;
+            let err = update(
+                &mut f.agent,
+                &mut appo,
+                &f.samples,
+                &costs,
+                &config,
+                &mut rng,
+                &mut work,
+            );
+            assert_eq!(
+                err,
+                Err(UpdateError::Workspace {
+                    field: "order",
+                    needed: N,
+                    given: 3
+                })
+            );
+            (f.agent, stats)
+        };
+        let (a, sa) = run();
+        let (b, sb) = run();
+        assert_eq!(a, b);
+        assert_eq!(sa, sb);
+        assert!(sa.epochs >= 1 && sa.kl.is_finite() && sa.multipliers.lambda[0] > 0.0);
+    }
+}
