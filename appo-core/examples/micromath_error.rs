@@ -9,9 +9,17 @@ use std::time::Instant;
 
 use micromath::F32;
 
-fn measure(name: &str, range: (f32, f32), exact: fn(f64) -> f64, ours: fn(f32) -> f32, micro: fn(f32) -> f32) {
+fn measure(
+    name: &str,
+    range: (f32, f32),
+    exact: fn(f64) -> f64,
+    ours: fn(f32) -> f32,
+    micro: fn(f32) -> f32,
+) {
     let n = 1_000_000;
-    let inputs: Vec<f32> = (0..n).map(|i| range.0 + (range.1 - range.0) * i as f32 / n as f32).collect();
+    let inputs: Vec<f32> = (0..n)
+        .map(|i| range.0 + (range.1 - range.0) * i as f32 / n as f32)
+        .collect();
     let worst = |f: fn(f32) -> f32| {
         inputs.iter().fold(0.0f64, |w, &x| {
             let e = exact(x as f64);
@@ -29,14 +37,27 @@ fn measure(name: &str, range: (f32, f32), exact: fn(f64) -> f64, ours: fn(f32) -
     };
     println!(
         "{name:5} on [{:>5}, {:>5}]: libm/appo worst rel err {:.1e}, {:.1} ns | micromath {:.1e}, {:.1} ns",
-        range.0, range.1, worst(ours), timed(ours), worst(micro), timed(micro)
+        range.0,
+        range.1,
+        worst(ours),
+        timed(ours),
+        worst(micro),
+        timed(micro)
     );
 }
 
 fn main() {
-    measure("exp", (-10.0, 10.0), f64::exp, libm::expf, |x| F32(x).exp().0);
+    measure("exp", (-10.0, 10.0), f64::exp, libm::expf, |x| {
+        F32(x).exp().0
+    });
     measure("ln", (1e-3, 100.0), f64::ln, libm::logf, |x| F32(x).ln().0);
-    measure("sqrt", (1e-3, 100.0), f64::sqrt, appo_core::math::sqrt, |x| F32(x).sqrt().0);
+    measure(
+        "sqrt",
+        (1e-3, 100.0),
+        f64::sqrt,
+        appo_core::math::sqrt,
+        |x| F32(x).sqrt().0,
+    );
     measure("cos", (-6.0, 6.0), f64::cos, libm::cosf, |x| F32(x).cos().0);
     measure("tanh", (-5.0, 5.0), f64::tanh, appo_core::math::tanh, |x| {
         let e = F32(2.0 * x).exp().0;

@@ -116,6 +116,19 @@ pub fn sin(x: f32) -> f32 {
     libm::sinf(x)
 }
 
+/// `max(x, y)` by one comparison. `f32::max` lowers to LLVM's `maxnum`, which may return either
+/// zero for `max(−0, +0)` and so is not specified to the bit; this is. A NaN `x` gives `y`.
+#[inline]
+pub fn max(x: f32, y: f32) -> f32 {
+    if x > y { x } else { y }
+}
+
+/// `min(x, y)` by one comparison (see [`max`]). A NaN `x` gives `y`.
+#[inline]
+pub fn min(x: f32, y: f32) -> f32 {
+    if x < y { x } else { y }
+}
+
 /// `ln(2π) / 2`, the constant term of a unit Gaussian's log-density.
 pub const HALF_LN_2PI: f32 = 0.918_938_5;
 

@@ -70,7 +70,7 @@ fn orthogonal<const I: usize, const O: usize>(w: &mut [[f32; I]; O], gain: f32, 
         for e in 0..len {
             norm_sq += get(w, v, e) * get(w, v, e);
         }
-        let inv = 1.0 / math::sqrt(norm_sq.max(1e-30));
+        let inv = 1.0 / math::sqrt(math::max(norm_sq, 1e-30));
         for e in 0..len {
             let value = get(w, v, e) * inv;
             if rows_orthonormal {

@@ -194,7 +194,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
         let mut weight = [0.0f32; M];
         for i in 0..M {
             let phi = out.cost_surrogate[i] + gap[i];
-            let shifted = (lambda[i] / sigma + phi).max(0.0);
+            let shifted = math::max(lambda[i] / sigma + phi, 0.0);
             let base = lambda[i] / sigma;
             penalty += 0.5 * sigma * (shifted * shifted - base * base);
             weight[i] = sigma * shifted;
@@ -219,7 +219,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
         // Eq. (17) with λ^k and σ_k.
         let mut nu_sq = 0.0;
         for i in 0..M {
-            let v = gap[i].max(-self.state.lambda[i] / sigma);
+            let v = math::max(gap[i], -self.state.lambda[i] / sigma);
             nu_sq += v * v;
         }
         let nu = math::sqrt(nu_sq);
@@ -227,12 +227,12 @@ impl<const M: usize> Objective<M> for Appo<M> {
         if self.config.update_lambda {
             for i in 0..M {
                 let phi = cost_surrogate[i] + gap[i];
-                self.state.lambda[i] = (self.state.lambda[i] + sigma * phi).max(0.0);
+                self.state.lambda[i] = math::max(self.state.lambda[i] + sigma * phi, 0.0);
             }
         }
         // Algorithm 1: grow σ while the violation exceeds the threshold ε_k = 1/σ_k.
         if nu > 1.0 / sigma {
-            self.state.sigma = (sigma * self.config.rho).min(self.config.sigma_max);
+            self.state.sigma = math::min(sigma * self.config.rho, self.config.sigma_max);
         }
         self.state.nu = nu;
         self.state.steps += 1;
