@@ -301,8 +301,9 @@ fn check_workspace<const OBS: usize, const H: usize, const ACT: usize, const M: 
     need("dlog_prob", mb, work.dlog_prob.len())
 }
 
-/// Copies the observations of `order[first..first + TILE]` into a feature-major tile, zero-padded.
-fn gather<const OBS: usize, const ACT: usize, const M: usize>(
+/// Copies the observations of the samples `order` (at most [`TILE`]) into a feature-major input
+/// tile, zero-padded: what [`policy_gradient`] and [`critic_gradient`] expect in their inputs.
+pub fn gather<const OBS: usize, const ACT: usize, const M: usize>(
     samples: &[Sample<OBS, ACT, M>],
     order: &[u32],
     x: &mut [[f32; TILE]; OBS],
@@ -431,7 +432,8 @@ fn policy_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
 }
 
 /// The policy loss of the minibatch `work.order[batch]` (observations already gathered into
-/// `work.inputs`) and its gradient, written into `work.policy_grad`: the objective gives `∂loss/∂ln π` per sample, and the chain rule runs
+/// `work.inputs` by [`gather`], tile by tile) and its gradient, written into `work.policy_grad`.
+/// The returned loss is the objective's minus `entropy_coef · H(π)`: the objective gives `∂loss/∂ln π` per sample, and the chain rule runs
 /// through the Gaussian log-density into the log-std and, tile by tile, through the mean network.
 pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
     policy: &GaussianPolicy<OBS, H, ACT>,
