@@ -243,6 +243,15 @@ impl core::fmt::Display for ActError {
 impl core::error::Error for ActError {}
 
 impl<const OBS: usize, const H: usize, const ACT: usize> Deployed<OBS, H, ACT> {
+    /// Zero weights, identity normaliser, bounds ±1: storage for [`decode_into`].
+    pub fn zeroed() -> Self {
+        Self {
+            normalizer: Normalizer::identity(),
+            policy: GaussianPolicy::zeroed_like(),
+            bounds: ActionBounds::symmetric(1.0),
+        }
+    }
+
     /// The deterministic action: normalise, run the mean network, clamp into the bounds.
     pub fn act(&self, obs: &[f32; OBS]) -> Result<[f32; ACT], ActError> {
         if let Some(index) = obs.iter().position(|v| !v.is_finite()) {
@@ -366,15 +375,13 @@ pub fn inspect(bytes: &[u8]) -> Result<Header, BlobError> {
     Ok(header)
 }
 
-/// Decodes a blob into a network of the given sizes.
+/// Decodes a blob into a network of the given sizes. The result is returned by value: on a small
+/// device prefer [`decode_into`] into a `static` or long-lived [`Deployed`], which avoids a
+/// second copy of the weights on the stack.
 pub fn decode<const OBS: usize, const H: usize, const ACT: usize>(
     bytes: &[u8],
 ) -> Result<Deployed<OBS, H, ACT>, BlobError> {
-    let mut out = Deployed {
-        normalizer: Normalizer::identity(),
-        policy: GaussianPolicy::zeroed_like(),
-        bounds: ActionBounds::symmetric(1.0),
-    };
+    let mut out = Deployed::zeroed();
     decode_into(bytes, &mut out)?;
     Ok(out)
 }

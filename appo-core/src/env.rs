@@ -5,6 +5,8 @@
 
 use core::fmt;
 
+use crate::math;
+
 /// Lower and upper bound of every action dimension.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ActionBounds<const ACT: usize> {
@@ -32,7 +34,7 @@ impl<const ACT: usize> ActionBounds<ACT> {
             out[j] = if a.is_nan() {
                 0.5 * self.low[j] + 0.5 * self.high[j]
             } else {
-                a.clamp(self.low[j], self.high[j])
+                math::min(math::max(a, self.low[j]), self.high[j])
             };
         }
         out

@@ -104,11 +104,13 @@ impl<const N: usize> Normalizer<N> {
         }
     }
 
-    /// `clamp((x − mean) / std, −clip, clip)`.
+    /// `clamp((x − mean) / std, −clip, clip)` (by two comparisons: no panic path, whatever the
+    /// clip).
     pub fn apply(&self, x: &[f32; N]) -> [f32; N] {
         let mut out = [0.0; N];
         for i in 0..N {
-            out[i] = ((x[i] - self.mean[i]) / self.std[i]).clamp(-self.clip, self.clip);
+            let z = (x[i] - self.mean[i]) / self.std[i];
+            out[i] = math::min(math::max(z, -self.clip), self.clip);
         }
         out
     }

@@ -111,6 +111,86 @@ pub struct Workspace<'a, const OBS: usize, const H: usize, const ACT: usize, con
     pub critic_grad: &'a mut Mlp<OBS, H, 1>,
 }
 
+/// Fixed-size storage for a [`Workspace`], for targets without an allocator: `N` samples, a
+/// minibatch of at most `MB`, and `T ≥ tiles_for(MB)` tiles (stable Rust cannot compute `T`
+/// from `MB` in a type; [`update`] reports a `T` that is too small as [`UpdateError::Workspace`]).
+pub struct WorkspaceStorage<
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+    const N: usize,
+    const MB: usize,
+    const T: usize,
+> {
+    order: [u32; N],
+    inputs: [Tile<OBS>; T],
+    actor_tiles: [MlpCache<H, ACT>; T],
+    terms: [SampleTerms<M>; MB],
+    dlog_prob: [f32; MB],
+    critic_tile: MlpCache<H, 1>,
+    policy_grad: GaussianPolicy<OBS, H, ACT>,
+    critic_grad: Mlp<OBS, H, 1>,
+}
+
+impl<
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+    const N: usize,
+    const MB: usize,
+    const T: usize,
+> WorkspaceStorage<OBS, H, ACT, M, N, MB, T>
+{
+    /// Zeroed storage.
+    pub fn new() -> Self {
+        Self {
+            order: [0; N],
+            inputs: [[[0.0; TILE]; OBS]; T],
+            actor_tiles: core::array::from_fn(|_| MlpCache::new()),
+            terms: [SampleTerms {
+                log_ratio: 0.0,
+                reward_advantage: 0.0,
+                cost_advantage: [0.0; M],
+            }; MB],
+            dlog_prob: [0.0; MB],
+            critic_tile: MlpCache::new(),
+            policy_grad: GaussianPolicy::zeroed_like(),
+            critic_grad: Mlp::zeroed(),
+        }
+    }
+
+    /// The workspace over this storage.
+    pub fn workspace(&mut self) -> Workspace<'_, OBS, H, ACT, M> {
+        Workspace {
+            order: &mut self.order,
+            inputs: &mut self.inputs,
+            actor_tiles: &mut self.actor_tiles,
+            terms: &mut self.terms,
+            dlog_prob: &mut self.dlog_prob,
+            critic_tile: &mut self.critic_tile,
+            policy_grad: &mut self.policy_grad,
+            critic_grad: &mut self.critic_grad,
+        }
+    }
+}
+
+impl<
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+    const N: usize,
+    const MB: usize,
+    const T: usize,
+> Default for WorkspaceStorage<OBS, H, ACT, M, N, MB, T>
+{
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 /// Tiles of policy activations a minibatch needs.
 pub const fn tiles_for(minibatch: usize) -> usize {
     minibatch.div_ceil(TILE)
@@ -765,6 +845,54 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn static_storage_gives_the_same_update_as_slices() {
+        let costs = CostEstimate {
+            episode_cost: [30.0],
+            limit: [25.0],
+            horizon: 10.0,
+        };
+        let config = UpdateConfig {
+            minibatch: 8,
+            ..Default::default()
+        };
+        let mut f = Fixture::new();
+        let mut g = Fixture::new();
+        let mut storage = WorkspaceStorage::<OBS, H, ACT, 1, N, 8, 1>::new();
+        let mut appo = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let a = update(
+            &mut f.agent,
+            &mut appo,
+            &f.samples,
+            &costs,
+            &config,
+            &mut Rng::new(1),
+            &mut storage.workspace(),
+        );
+        let mut appo = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut work = Workspace {
+            order: &mut g.order,
+            inputs: &mut g.inputs,
+            actor_tiles: &mut g.tiles,
+            terms: &mut g.terms,
+            dlog_prob: &mut g.dlog_prob,
+            critic_tile: &mut g.critic_tile,
+            policy_grad: &mut g.policy_grad,
+            critic_grad: &mut g.critic_grad,
+        };
+        let b = update(
+            &mut g.agent,
+            &mut appo,
+            &g.samples,
+            &costs,
+            &config,
+            &mut Rng::new(1),
+            &mut work,
+        );
+        assert_eq!(a, b);
+        assert_eq!(f.agent, g.agent);
     }
 
     #[test]

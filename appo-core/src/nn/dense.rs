@@ -24,15 +24,41 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         }
     }
 
-    /// One sample: `y[o] = b[o] + Σ_k W[o][k]·x[k]`, summed in `k` order.
+    /// One sample: `y[o] = b[o] + Σ_k W[o][k]·x[k]`, summed in `k` order. Four outputs share
+    /// each load of `x[k]` (four independent sums, each still in `k` order).
     pub fn forward(&self, x: &[f32; I], y: &mut [f32; O]) {
-        for o in 0..O {
+        let mut o = 0;
+        while o + 4 <= O {
+            let (r0, r1, r2, r3) = (
+                &self.weight[o],
+                &self.weight[o + 1],
+                &self.weight[o + 2],
+                &self.weight[o + 3],
+            );
+            let (mut a0, mut a1, mut a2, mut a3) = (
+                self.bias[o],
+                self.bias[o + 1],
+                self.bias[o + 2],
+                self.bias[o + 3],
+            );
+            for k in 0..I {
+                let xk = x[k];
+                a0 += r0[k] * xk;
+                a1 += r1[k] * xk;
+                a2 += r2[k] * xk;
+                a3 += r3[k] * xk;
+            }
+            (y[o], y[o + 1], y[o + 2], y[o + 3]) = (a0, a1, a2, a3);
+            o += 4;
+        }
+        while o < O {
             let row = &self.weight[o];
             let mut acc = self.bias[o];
             for k in 0..I {
                 acc += row[k] * x[k];
             }
             y[o] = acc;
+            o += 1;
         }
     }
 
