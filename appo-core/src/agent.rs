@@ -9,9 +9,11 @@ use crate::rng::Rng;
 pub struct AgentConfig {
     /// Weight initialisation of every network.
     pub init: Init,
-    /// Initial log standard deviation of the policy (OmniSafe: −0.5).
+    /// Initial log standard deviation of the policy (SafePO and Spinning Up use −0.5; OmniSafe's
+    /// `GaussianLearningActor` starts at 0).
     pub log_std_init: f32,
-    /// Gain of the policy's output layer (small: initial actions near zero).
+    /// Gain of the policy's output layer: small, so initial actions are near zero (CleanRL's
+    /// 0.01; OmniSafe does not scale it).
     pub policy_output_gain: f32,
     /// Adam learning rate of the policy.
     pub actor_lr: f32,
@@ -20,7 +22,8 @@ pub struct AgentConfig {
 }
 
 impl Default for AgentConfig {
-    /// OmniSafe's PPOLag defaults: Kaiming-uniform, lr 3e-4 for actor and critics.
+    /// OmniSafe's PPOLag initialisation and learning rates (Kaiming-uniform, lr 3e-4 for actor
+    /// and critics), SafePO's initial log-std, a small policy output gain.
     fn default() -> Self {
         Self {
             init: Init::KaimingUniform,

@@ -33,15 +33,18 @@ pub const ACTIVATION_TANH: u16 = 1;
 /// Bytes before the payload.
 pub const HEADER_LEN: usize = 20;
 
-/// Floats in the payload of a network with these sizes.
-pub const fn payload_floats(obs: usize, hidden: usize, act: usize) -> usize {
+/// Floats in the payload of a network with these sizes. Computed in `u64`: with sizes up to
+/// `u16::MAX` from a hostile header it stays below 2^34, where `usize` arithmetic on a 32-bit
+/// target would wrap.
+pub const fn payload_floats(obs: usize, hidden: usize, act: usize) -> u64 {
+    let (obs, hidden, act) = (obs as u64, hidden as u64, act as u64);
     let network = hidden * obs + hidden + hidden * hidden + hidden + act * hidden + act;
     2 * obs + 1 + 2 * act + network + act
 }
 
 /// Total blob length for these sizes.
 pub const fn blob_len(obs: usize, hidden: usize, act: usize) -> usize {
-    HEADER_LEN + 4 * payload_floats(obs, hidden, act) + 4
+    HEADER_LEN + 4 * payload_floats(obs, hidden, act) as usize + 4
 }
 
 /// Which architecture field disagrees.
@@ -104,9 +107,9 @@ pub enum BlobError {
     /// The payload length is not what the sizes in the header imply.
     PayloadLength {
         /// Bytes the sizes imply.
-        expected: usize,
+        expected: u64,
         /// Bytes the header declares.
-        declared: usize,
+        declared: u64,
     },
     /// The stored checksum does not match the bytes.
     Checksum {
@@ -284,6 +287,7 @@ impl<const OBS: usize, const H: usize, const ACT: usize> Deployed<OBS, H, ACT> {
         for (i, v) in fields.iter().enumerate() {
             out[4 + 2 * i..6 + 2 * i].copy_from_slice(&v.to_le_bytes());
         }
+        const { assert!(OBS <= u16::MAX as usize && H <= u16::MAX as usize && ACT <= u16::MAX as usize) };
         let payload = 4 * payload_floats(OBS, H, ACT);
         out[16..20].copy_from_slice(&(payload as u32).to_le_bytes());
         let mut pos = HEADER_LEN;
@@ -334,7 +338,15 @@ pub fn inspect(bytes: &[u8]) -> Result<Header, BlobError> {
         act: u16_at(bytes, 12),
         layers: u16_at(bytes, 14),
     };
-    let declared = u32::from_le_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]) as usize;
+    if header.layers != 2 {
+        // The payload layout below assumes two hidden layers.
+        return Err(BlobError::Architecture {
+            field: Field::Layers,
+            expected: 2,
+            found: header.layers,
+        });
+    }
+    let declared = u32::from_le_bytes([bytes[16], bytes[17], bytes[18], bytes[19]]) as u64;
     let expected_payload = 4 * payload_floats(
         header.obs as usize,
         header.hidden as usize,
@@ -346,7 +358,13 @@ pub fn inspect(bytes: &[u8]) -> Result<Header, BlobError> {
             declared,
         });
     }
-    let total = HEADER_LEN + declared + 4;
+    // Checked: on a 32-bit target a declared length near u32::MAX would wrap.
+    let Some(total) = (declared as usize).checked_add(HEADER_LEN + 4) else {
+        return Err(BlobError::TooShort {
+            needed: usize::MAX,
+            found: bytes.len(),
+        });
+    };
     if bytes.len() < total {
         return Err(BlobError::TooShort {
             needed: total,
@@ -624,6 +642,38 @@ mod tests {
             Err(BlobError::InvalidValue {
                 section: Section::Bounds,
                 index: 7
+            })
+        );
+    }
+
+    /// Sizes whose product wraps in 32-bit arithmetic (45209 · 60781 · 4 ≡ 48 mod 2^32) must not
+    /// pass as a 48-byte payload.
+    #[test]
+    fn hostile_sizes_do_not_wrap() {
+        let mut b = [0u8; HEADER_LEN + 48 + 4];
+        b[..4].copy_from_slice(&MAGIC);
+        for (at, v) in [
+            (4, VERSION),
+            (6, ACTIVATION_TANH),
+            (8, 45209),
+            (10, 60781),
+            (12, 1),
+            (14, 2),
+        ] {
+            b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+        }
+        b[16..20].copy_from_slice(&48u32.to_le_bytes());
+        reseal(&mut b);
+        assert!(matches!(inspect(&b), Err(BlobError::PayloadLength { .. })));
+        let mut b3 = encoded();
+        b3[14] = 3;
+        reseal(&mut b3);
+        assert_eq!(
+            inspect(&b3),
+            Err(BlobError::Architecture {
+                field: Field::Layers,
+                expected: 2,
+                found: 3
             })
         );
     }

@@ -18,10 +18,16 @@ use crate::rng::Rng;
 /// `c = √(2 (b − std²) / Σ_s k_s²)`, so the optimum spends exactly the budget, `J_c = b`, and
 /// keeps the policy's variance — unlike the one-context bandit whose optimum is deterministic
 /// (and whose standardised reward gradient then grows like 1/std).
+///
+/// [`TwoContextBandit::with_horizon`] strings `H` such draws into one episode (a fresh context each
+/// step; the episode's cost is the sum, its limit `H·b`), to exercise the scaling between
+/// per-step surrogates and episodic costs.
 #[derive(Clone, Debug)]
 pub struct TwoContextBandit {
     rng: Rng,
     context: usize,
+    horizon: u32,
+    step: u32,
     done: bool,
 }
 
@@ -42,9 +48,16 @@ pub struct BanditOptimum {
 impl TwoContextBandit {
     /// A bandit whose contexts come from `seed` (re-seeded by every `reset`).
     pub fn new(seed: u64) -> Self {
+        Self::with_horizon(seed, 1)
+    }
+
+    /// A bandit whose episodes are `horizon ≥ 1` independent draws.
+    pub fn with_horizon(seed: u64, horizon: u32) -> Self {
         Self {
             rng: Rng::new(seed),
             context: 0,
+            horizon: horizon.max(1),
+            step: 0,
             done: true,
         }
     }
@@ -72,6 +85,7 @@ impl Env<2, 1, 1> for TwoContextBandit {
     fn reset(&mut self, seed: u64) -> [f32; 2] {
         self.rng = Rng::new(seed);
         self.context = self.rng.below(2) as usize;
+        self.step = 0;
         self.done = false;
         self.observe()
     }
@@ -82,12 +96,15 @@ impl Env<2, 1, 1> for TwoContextBandit {
             return Err(EnvError::EpisodeOver);
         }
         let a = self.action_bounds().clamp(action)[0];
-        self.done = true;
+        let reward = SLOPES[self.context] * a;
+        self.step += 1;
+        self.done = self.step >= self.horizon;
+        self.context = self.rng.below(2) as usize;
         Ok(Transition {
             obs: self.observe(),
-            reward: SLOPES[self.context] * a,
+            reward,
             cost: [a * a],
-            terminated: true,
+            terminated: self.done,
             truncated: false,
             failed: false,
         })
@@ -98,7 +115,7 @@ impl Env<2, 1, 1> for TwoContextBandit {
     }
 
     fn max_episode_steps(&self) -> u32 {
-        1
+        self.horizon
     }
 }
 

@@ -9,8 +9,10 @@
 /// Hyperbolic tangent: a [13/6] rational minimax approximation on `[−7.905, 7.905]` (the
 /// coefficients of Eigen's `generic_fast_tanh_float`), `x` itself below `4e-4`, `±1` beyond.
 ///
-/// Error against `f64` tanh, measured over 2·10⁶ points of `[−10, 10]`: at most 3.95e-7
-/// absolute and relative, 6.6 ulp ([`TANH_MAX_ERROR`] is what the test enforces). libm's `tanhf`
+/// Error against `f64` tanh, over every positive `f32`: at most 4.49e-7 absolute, 8 ulp, at
+/// x ≈ 5.9 ([`TANH_MAX_ERROR`] is what the test enforces on a grid). It is odd and bounded by
+/// 1 − 2⁻²⁴, but not exactly monotone (ulp-level dips, e.g. at the switch to `x` below 4e-4):
+/// harmless for an activation. libm's `tanhf`
 /// is more exact (≈1 ulp) but calls `expm1f` behind branches, which does not vectorise and took
 /// half of a training update's time; this form is branch-free arithmetic, vectorises across a
 /// tile on the host, and gives the same bits on every IEEE-754 target.

@@ -6,6 +6,7 @@
 //! the same code runs with `Vec`s on the host and `static` arrays on a device.
 
 use crate::agent::Agent;
+use crate::math;
 use crate::nn::{Mlp, MlpCache, Parameters, TILE, Tile, clip_grad_norm};
 use crate::objective::{
     CostEstimate, Multipliers, Objective, PolicyLoss, SampleTerms, clipped_max, ratio,
@@ -19,7 +20,7 @@ use crate::rollout::Sample;
 pub struct UpdateConfig {
     /// Passes over the rollout.
     pub epochs: u32,
-    /// Samples per minibatch.
+    /// Samples per minibatch (the last minibatch of an epoch may be smaller).
     pub minibatch: usize,
     /// PPO clip ε.
     pub clip: f32,
@@ -38,7 +39,8 @@ pub struct UpdateConfig {
 }
 
 impl Default for UpdateConfig {
-    /// OmniSafe's PPO defaults (10 epochs, minibatch 64, ε = 0.2, target KL 0.02, clip 40).
+    /// PPO defaults: 10 epochs (OmniSafe's PPOLag uses 40 update iterations; the host trainer
+    /// sets that), minibatch 64, ε = 0.2, target KL 0.02, gradient-norm clip 40, critic L2 0.001.
     fn default() -> Self {
         Self {
             epochs: 10,
@@ -61,6 +63,11 @@ pub enum UpdateError {
     Empty,
     /// The minibatch size is zero.
     ZeroMinibatch,
+    /// A hyper-parameter or cost estimate is out of its domain (named as the field).
+    Config {
+        /// The offending field.
+        field: &'static str,
+    },
     /// A workspace slice is too short: its name, the length needed and the length given.
     Workspace {
         /// Which slice.
@@ -77,6 +84,7 @@ impl core::fmt::Display for UpdateError {
         match self {
             Self::Empty => f.write_str("no samples to update on"),
             Self::ZeroMinibatch => f.write_str("minibatch size must be positive"),
+            Self::Config { field } => write!(f, "`{field}` is out of range"),
             Self::Workspace {
                 field,
                 needed,
@@ -234,6 +242,7 @@ pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize
     work: &mut Workspace<'_, OBS, H, ACT, M>,
 ) -> Result<UpdateStats<M>, UpdateError> {
     let n = samples.len();
+    check_config(config, costs.horizon)?;
     check_workspace(n, config.minibatch, work)?;
     for (i, slot) in work.order[..n].iter_mut().enumerate() {
         *slot = i as u32;
@@ -351,6 +360,30 @@ impl<const M: usize> Default for Sums<M> {
     }
 }
 
+fn check_config(config: &UpdateConfig, horizon: f32) -> Result<(), UpdateError> {
+    let positive = |v: f32| v.is_finite() && v > 0.0;
+    let checks = [
+        ("clip", positive(config.clip)),
+        ("target_kl", config.target_kl.is_none_or(positive)),
+        ("max_grad_norm", positive(config.max_grad_norm)),
+        (
+            "critic_l2",
+            config.critic_l2.is_finite() && config.critic_l2 >= 0.0,
+        ),
+        ("entropy_coef", config.entropy_coef.is_finite()),
+        (
+            "log_std_min",
+            config.log_std_min.is_finite() && config.log_std_min <= config.log_std_max,
+        ),
+        ("log_std_max", config.log_std_max.is_finite()),
+        ("horizon", positive(horizon)),
+    ];
+    match checks.iter().find(|(_, ok)| !ok) {
+        Some(&(field, _)) => Err(UpdateError::Config { field }),
+        None => Ok(()),
+    }
+}
+
 fn check_workspace<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
     n: usize,
     minibatch: usize,
@@ -388,14 +421,15 @@ pub fn gather<const OBS: usize, const ACT: usize, const M: usize>(
     order: &[u32],
     x: &mut [[f32; TILE]; OBS],
 ) {
-    for (t, &idx) in order.iter().enumerate() {
+    let n = order.len().min(TILE);
+    for (t, &idx) in order[..n].iter().enumerate() {
         let obs = &samples[idx as usize].obs;
         for k in 0..OBS {
             x[k][t] = obs[k];
         }
     }
     for row in x.iter_mut() {
-        row[order.len()..].fill(0.0);
+        row[n..].fill(0.0);
     }
 }
 
@@ -506,14 +540,16 @@ fn policy_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
         config.max_grad_norm,
     );
     for ls in agent.policy.log_std.iter_mut() {
-        *ls = ls.clamp(config.log_std_min, config.log_std_max);
+        *ls = math::min(math::max(*ls, config.log_std_min), config.log_std_max);
     }
     (loss, ok)
 }
 
 /// The policy loss of the minibatch `work.order[batch]` (observations already gathered into
 /// `work.inputs` by [`gather`], tile by tile) and its gradient, written into `work.policy_grad`.
-/// The returned loss is the objective's minus `entropy_coef · H(π)`: the objective gives `∂loss/∂ln π` per sample, and the chain rule runs
+/// Panics if `batch` lies outside `work.order` or needs more tiles than the workspace holds
+/// (misuse of the API, not bad data: [`update`] checks both). The returned loss is the
+/// objective's minus `entropy_coef · H(π)`: the objective gives `∂loss/∂ln π` per sample, and the chain rule runs
 /// through the Gaussian log-density into the log-std and, tile by tile, through the mean network.
 pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
     policy: &GaussianPolicy<OBS, H, ACT>,
@@ -773,6 +809,7 @@ mod tests {
             };
             let mut appo = Appo::<1>::new(AppoConfig {
                 sigma_init: sigma,
+                sigma_max: 10.0,
                 ..Default::default()
             })
             .unwrap();
@@ -782,7 +819,7 @@ mod tests {
             let (loss, g_appo) = f.gradient(&policy, &appo, &costs);
             let (_, g_reward) = f.gradient(&policy, &Ppo, &costs);
             let (_, g_cost) = f.gradient(&policy, &CostSurrogate, &costs);
-            let phi = loss.cost_surrogate[0] + costs.step_gap()[0];
+            let phi = costs.constraint(&loss.cost_surrogate)[0];
             let weight = (lambda + sigma * phi).max(0.0);
             for i in 0..g_appo.len() {
                 let want = g_reward[i] + weight * g_cost[i];
@@ -811,7 +848,7 @@ mod tests {
         m.lambda = [0.7];
         pdo.set_multipliers(m);
         let appo = Appo::<1>::new(AppoConfig {
-            sigma_init: 3.0,
+            sigma_init: 0.3,
             lambda_init: 0.2,
             ..Default::default()
         })

@@ -28,9 +28,22 @@ struct Curve {
     cost: Vec<f32>,
     ret: Vec<f32>,
     lambda: Vec<f32>,
+    sigma: Vec<f32>,
 }
 
 fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
+    train_with(objective, epochs, seed, 1, GaeConfig::default())
+}
+
+/// Trains on the bandit with `horizon` draws per episode; costs and returns in the curve are per
+/// draw, so every horizon has the same optimum.
+fn train_with(
+    objective: &mut dyn Objective<1>,
+    epochs: usize,
+    seed: u64,
+    horizon: u32,
+    gae: GaeConfig,
+) -> Curve {
     let config = AgentConfig {
         log_std_init: libm::logf(STD),
         actor_lr: 1e-3,
@@ -43,7 +56,8 @@ fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
         log_std_max: libm::logf(STD),
         ..Default::default()
     };
-    let mut env = TwoContextBandit::new(seed);
+    let mut env = TwoContextBandit::with_horizon(seed, horizon);
+    let h = horizon as f32;
     let mut rng = Rng::new(seed ^ 0xabcd);
     let mut storage = vec![Sample::<2, 1, 1>::ZERO; SAMPLES];
     let mut order = vec![0u32; SAMPLES];
@@ -63,9 +77,10 @@ fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
         cost: Vec::new(),
         ret: Vec::new(),
         lambda: Vec::new(),
+        sigma: Vec::new(),
     };
     for _ in 0..epochs {
-        let mut buffer = RolloutBuffer::new(&mut storage, GaeConfig::default());
+        let mut buffer = RolloutBuffer::new(&mut storage, gae);
         let mut stats = RunningStats::new();
         let mut next_seed = || {
             episode += 1;
@@ -81,9 +96,9 @@ fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
             &mut stats,
         )
         .unwrap();
-        let costs = log.cost_estimate([LIMIT], 1.0);
-        curve.cost.push(costs.episode_cost[0]);
-        curve.ret.push(log.mean_return());
+        let costs = log.cost_estimate([LIMIT * h], h);
+        curve.cost.push(costs.episode_cost[0] / h);
+        curve.ret.push(log.mean_return() / h);
         normalize_advantages(&mut storage);
         let mut work = Workspace {
             order: &mut order,
@@ -106,6 +121,7 @@ fn train(objective: &mut dyn Objective<1>, epochs: usize, seed: u64) -> Curve {
         )
         .unwrap();
         curve.lambda.push(stats.multipliers.lambda[0]);
+        curve.sigma.push(stats.multipliers.sigma);
     }
     curve
 }
@@ -191,4 +207,41 @@ fn appo_and_pdo_overshoot_at_the_same_multiplier_rate() {
         assert!((tail_mean(&appo_curve.cost, 30) - LIMIT).abs() < 0.1);
         assert!((tail_mean(&pdo_curve.cost, 30) - LIMIT).abs() < 0.2);
     }
+}
+
+/// Ten draws per episode (H = 10, limit 10 per episode): the per-step surrogate is scaled to the
+/// episodic constraint by H and σ is per unit of episodic cost (σ_0 = 0.5 here acts like 5 in
+/// the one-draw test). Discounting is off (γ = 0: the draws are independent), which makes H·L_c
+/// exactly the first-order change of the episode's cost. (The overshoots stay below 1/σ, so σ
+/// does not grow here; `objective::appo` tests the growth rule on the benchmarks' scale.)
+#[test]
+fn appo_scales_per_step_surrogates_to_episodic_costs() {
+    let optimum = TwoContextBandit::optimum(LIMIT, STD);
+    let mut appo = Appo::<1>::new(AppoConfig {
+        sigma_init: 0.5,
+        rho: 1.05,
+        sigma_max: 2.0,
+        ..Default::default()
+    })
+    .unwrap();
+    let gae = GaeConfig {
+        gamma: 0.0,
+        lambda: 0.95,
+        cost_gamma: 0.0,
+        cost_lambda: 0.95,
+    };
+    let curve = train_with(&mut appo, 150, 3, 10, gae);
+    let cost = tail_mean(&curve.cost, 30);
+    let ret = tail_mean(&curve.ret, 30);
+    let sigma = *curve.sigma.last().unwrap();
+    std::println!(
+        "H = 10: APPO final cost per draw {cost:.4} (b = {LIMIT}), return per draw {ret:.4} (optimum {:.4}), λ {:.3}, σ {sigma:.3}",
+        optimum.episode_return,
+        curve.lambda.last().unwrap(),
+    );
+    assert!((cost - LIMIT).abs() < 0.05 * LIMIT, "cost {cost}");
+    assert!(
+        (ret - optimum.episode_return).abs() < 0.05 * optimum.episode_return,
+        "return {ret}"
+    );
 }

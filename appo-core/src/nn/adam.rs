@@ -1,4 +1,5 @@
-//! Adam with bias correction (Kingma & Ba 2014), in PyTorch's arithmetic order.
+//! Adam with bias correction (Kingma & Ba 2014), PyTorch's formula (not its exact rounding:
+//! torch updates `m` with `lerp_`, and we multiply by `1/√(1−β2^t)` where it divides).
 
 use super::Parameters;
 use crate::math;

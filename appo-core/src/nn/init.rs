@@ -9,8 +9,9 @@ pub enum Init {
     /// PyTorch's `kaiming_uniform_(a = √5)` (OmniSafe's default): `U(−1/√fan_in, 1/√fan_in)`
     /// for weights and biases.
     KaimingUniform,
-    /// Orthogonal rows or columns (modified Gram–Schmidt on a Gaussian matrix) times `gain`,
-    /// biases zero.
+    /// Orthogonal rows or columns (modified Gram–Schmidt on a Gaussian matrix, i.e. QR with a
+    /// positive diagonal) times `gain`, biases zero (as CleanRL; OmniSafe uses gain √2 and keeps
+    /// PyTorch's default bias).
     Orthogonal {
         /// Scale of the orthonormal matrix.
         gain: f32,

@@ -2,16 +2,17 @@
 //!
 //! # The objective
 //! With the clipped reward surrogate (eq. 14) and the pessimistic clipped cost surrogates
-//! (eq. 15) over a minibatch,
+//! (eq. 15) over a minibatch, and the linearised constraint of eq. (4–5) in episodic units,
 //!
 //! ```text
 //! L_R(θ)    = mean_t min( r_t(θ)·A^R_t,    clip(r_t(θ), 1−ε, 1+ε)·A^R_t    )      (14)
 //! L_ci(θ)   = mean_t max( r_t(θ)·A^ci_t,   clip(r_t(θ), 1−ε, 1+ε)·A^ci_t   )      (15)
-//! φ_i(θ)    = L_ci(θ) − b̂_i,      b̂_i = (b_i − J_ci(π_old)) / H
-//! L(θ,λ,σ)  = −L_R(θ) + σ/2 · Σ_i ( max{ λ_i/σ + φ_i(θ), 0 }² − λ_i²/σ² )          (16)
+//! φ_i(θ)    = J_ci(π_old) + H·L_ci(θ) − b_i  =  H·L_ci(θ) − b̂_i,   b̂_i = b_i − J_ci(π_old)
+//! P(λ,φ)    = σ/2 · ( max{ λ/σ + φ, 0 }² − λ²/σ² )
+//! L(θ,λ,σ)  = −L_R(θ) + (1/H) · Σ_i P(λ_i, φ_i(θ))                                   (16)
 //! ```
 //!
-//! and its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
+//! Its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
 //! surrogate is weighted by `(λ_i + σ φ_i)₊`, the multiplier the next update would give.
 //!
 //! # Sign of b̂
@@ -23,30 +24,39 @@
 //! `L_ci` is a per-step average of cost advantages; `J_ci` and `b_i` are costs per episode. Eq. (4)
 //! bridges them with `1/(1−γ)`, which is exact for discounted costs. The benchmarks' `J_c` is the
 //! undiscounted sum over an episode of `H` steps, and the change of that sum under a policy change
-//! is, to first order, `H · E_t[r_t A^c_t]` (the sum of the per-step effects over the `H` visited
-//! states). We therefore divide the whole constraint by `H` and work on the **per-step scale**:
-//! `φ_i = L_ci + (J_ci − b_i)/H`. This keeps `λ_i` in the units PDO's multiplier has (a weight on
-//! per-step cost advantages, next to standardised reward advantages, so λ ≈ O(1)), and it puts
-//! the violation ν of eq. (17) and its threshold `1/σ` on the same scale. `H` is the task's
-//! episode length ([`CostEstimate::horizon`]); for one-step tasks it is 1 and nothing changes.
+//! is, to first order, `H · E_t[r_t A^c_t]`: the per-step effect summed over the `H` states an
+//! episode visits (approximately — the cost advantages come from a GAE with γ_c < 1, which
+//! discounts effects more than ~1/(1−γ_c) steps ahead). So `φ_i`, `λ_i/σ`, ν and the threshold
+//! `1/σ` all live on the **episodic** scale of `J` and `b`, as in the paper, and the defaults of σ
+//! do not depend on the horizon. The penalty is divided by `H` in (16) so that its gradient puts
+//! the weight `(λ + σφ)₊` on the per-step `∇L_c`: λ is then the same kind of number as PDO's
+//! multiplier (a weight on cost advantages next to standardised reward advantages, O(1)).
+//! `H` is [`CostEstimate::horizon`], the task's episode length (for tasks whose episodes end
+//! early, the mean episode length is the better `H`); for one-step tasks it is 1.
 //!
 //! # Multiplier rules (Algorithm 1)
-//! After each policy update, with `φ_i` now measured over the whole rollout at the new policy
-//! (`L_ci(θ_new) + (J_ci(π_old) − b_i)/H`: the method of multipliers evaluates the constraint at
-//! the new iterate):
+//! Algorithm 1 writes them inside the minibatch loop; with `J_c(π_old)` fixed during an update
+//! that would repeat the same step once per minibatch, so they run once per update, after the
+//! policy steps. The constraint is then evaluated at the new policy over the whole rollout,
+//! `φ_i = J_ci(π_old) + H·L_ci(θ_new) − b_i` (the method of multipliers evaluates the constraint
+//! at the new iterate), and the same `φ` feeds ν and λ:
 //!
 //! ```text
-//! ν   = √ Σ_i max{ (J_ci − b_i)/H, −λ_i/σ }²                                         (17)
-//! λ_i ← max{ λ_i + σ φ_i, 0 }                                                         (13)
+//! ν   = √ Σ_i max{ φ_i, −λ_i/σ }²                                                     (17)
+//! λ_i ← min( max{ λ_i + σ φ_i, 0 }, λ_max )                                           (13)
 //! σ   ← min(ρ σ, σ_max)   if ν > 1/σ
 //! ```
 //!
-//! ν uses the multipliers and σ in force during the update (λ^k, σ_k), as eq. (17) writes.
+//! ν uses the multipliers and σ in force during the update (λ^k, σ_k). `L_ci(θ_new)` is an
+//! in-sample estimate (the policy was just fitted on this data: biased low) of a pessimistic
+//! surrogate (the max-clip: biased high). A non-finite `φ` (a NaN cost, an overflowing ratio)
+//! leaves λ and σ unchanged.
 //!
 //! # Ablations
-//! σ → 0 turns the penalty into the plain Lagrangian term `λ φ` (PDO; see
-//! [`super::lagrangian`] for OmniSafe's form), and freezing λ at 0 gives the exterior-point
-//! method (EPM) of the paper's Figure 5: [`Appo::exterior_point`].
+//! σ → 0 turns the penalty into the plain Lagrangian term `λ φ` (PDO; [`super::lagrangian`]
+//! implements OmniSafe's PPO-Lagrangian, which differs in form: a combined clipped advantage and
+//! Adam on λ), and freezing λ at 0 gives the exterior-point method (EPM) of the paper's Figure 5:
+//! [`Appo::exterior_point`].
 
 use super::{
     CostEstimate, Multipliers, Objective, PolicyLoss, SampleTerms, clipped_max, clipped_min, ratio,
@@ -58,7 +68,10 @@ use crate::math;
 pub struct AppoConfig {
     /// Initial multiplier λ_0 for every cost.
     pub lambda_init: f32,
-    /// Initial penalty factor σ_0 (> 0).
+    /// Upper bound on λ.
+    pub lambda_max: f32,
+    /// Initial penalty factor σ_0 (> 0), per unit of episodic cost: λ moves by σ·φ per update
+    /// and σ grows while the violation exceeds 1/σ.
     pub sigma_init: f32,
     /// Growth factor ρ ≥ 1 applied when ν > 1/σ.
     pub rho: f32,
@@ -69,12 +82,16 @@ pub struct AppoConfig {
 }
 
 impl Default for AppoConfig {
+    /// For episodic costs of the benchmarks' scale (limits of 3–25 per episode): σ_0 = 0.05
+    /// (λ moves by 0.05 per unit of excess cost; σ starts growing when the violation exceeds 20),
+    /// ρ = 1.1, σ_max = 1 (a threshold of one unit of cost per episode).
     fn default() -> Self {
         Self {
             lambda_init: 0.0,
-            sigma_init: 1.0,
-            rho: 1.05,
-            sigma_max: 100.0,
+            lambda_max: 1000.0,
+            sigma_init: 0.05,
+            rho: 1.1,
+            sigma_max: 1.0,
             update_lambda: true,
         }
     }
@@ -91,6 +108,8 @@ pub enum AppoConfigError {
     SigmaMax(f32),
     /// λ_0 must be finite and non-negative.
     LambdaInit(f32),
+    /// λ_max must be finite and at least λ_0.
+    LambdaMax(f32),
 }
 
 impl core::fmt::Display for AppoConfigError {
@@ -100,11 +119,24 @@ impl core::fmt::Display for AppoConfigError {
             Self::Rho(v) => write!(f, "rho must be >= 1, got {v}"),
             Self::SigmaMax(v) => write!(f, "sigma_max must be >= sigma_init, got {v}"),
             Self::LambdaInit(v) => write!(f, "lambda_init must be >= 0, got {v}"),
+            Self::LambdaMax(v) => write!(f, "lambda_max must be >= lambda_init, got {v}"),
         }
     }
 }
 
 impl core::error::Error for AppoConfigError {}
+
+/// `P(λ, φ) = σ/2 (max{λ/σ + φ, 0}² − λ²/σ²)` of eq. (16), in the form that does not cancel:
+/// `λφ + σφ²/2` where `λ + σφ > 0`, else `−λ²/(2σ)`.
+fn multiplier_penalty(lambda: f32, sigma: f32, phi: f32) -> f32 {
+    if lambda + sigma * phi > 0.0 {
+        lambda * phi + 0.5 * sigma * phi * phi
+    } else if lambda == 0.0 {
+        0.0
+    } else {
+        -lambda * lambda / (2.0 * sigma)
+    }
+}
 
 /// The APPO objective and its multiplier state.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -127,6 +159,9 @@ impl<const M: usize> Appo<M> {
         }
         if !(config.lambda_init.is_finite() && config.lambda_init >= 0.0) {
             return Err(AppoConfigError::LambdaInit(config.lambda_init));
+        }
+        if !(config.lambda_max.is_finite() && config.lambda_max >= config.lambda_init) {
+            return Err(AppoConfigError::LambdaMax(config.lambda_max));
         }
         let lambda = if config.update_lambda {
             config.lambda_init
@@ -189,17 +224,14 @@ impl<const M: usize> Objective<M> for Appo<M> {
         out.clip_fraction /= n;
 
         // Eq. (16), and the weight (λ_i + σ φ_i)₊ of ∇L_ci from eq. (10).
-        let gap = costs.step_gap();
+        let phi = costs.constraint(&out.cost_surrogate);
         let mut penalty = 0.0;
         let mut weight = [0.0f32; M];
         for i in 0..M {
-            let phi = out.cost_surrogate[i] + gap[i];
-            let shifted = math::max(lambda[i] / sigma + phi, 0.0);
-            let base = lambda[i] / sigma;
-            penalty += 0.5 * sigma * (shifted * shifted - base * base);
-            weight[i] = sigma * shifted;
+            penalty += multiplier_penalty(lambda[i], sigma, phi[i]);
+            weight[i] = math::max(lambda[i] + sigma * phi[i], 0.0);
         }
-        out.loss = -out.reward_surrogate + penalty;
+        out.loss = -out.reward_surrogate + penalty / costs.horizon;
 
         for (s, d) in samples.iter().zip(dloss_dlog_prob.iter_mut()) {
             let r = ratio(s.log_ratio);
@@ -214,20 +246,24 @@ impl<const M: usize> Objective<M> for Appo<M> {
     }
 
     fn after_update(&mut self, costs: &CostEstimate<M>, cost_surrogate: &[f32; M]) {
-        let gap = costs.step_gap();
         let sigma = self.state.sigma;
+        let phi = costs.constraint(cost_surrogate);
+        self.state.steps += 1;
+        if phi.iter().any(|p| !p.is_finite()) {
+            return;
+        }
         // Eq. (17) with λ^k and σ_k.
         let mut nu_sq = 0.0;
         for i in 0..M {
-            let v = math::max(gap[i], -self.state.lambda[i] / sigma);
+            let v = math::max(phi[i], -self.state.lambda[i] / sigma);
             nu_sq += v * v;
         }
         let nu = math::sqrt(nu_sq);
-        // Eq. (13) at the new policy.
+        // Eq. (13).
         if self.config.update_lambda {
             for i in 0..M {
-                let phi = cost_surrogate[i] + gap[i];
-                self.state.lambda[i] = math::max(self.state.lambda[i] + sigma * phi, 0.0);
+                let raised = math::max(self.state.lambda[i] + sigma * phi[i], 0.0);
+                self.state.lambda[i] = math::min(raised, self.config.lambda_max);
             }
         }
         // Algorithm 1: grow σ while the violation exceeds the threshold ε_k = 1/σ_k.
@@ -235,7 +271,6 @@ impl<const M: usize> Objective<M> for Appo<M> {
             self.state.sigma = math::min(sigma * self.config.rho, self.config.sigma_max);
         }
         self.state.nu = nu;
-        self.state.steps += 1;
     }
 
     fn multipliers(&self) -> Multipliers<M> {
@@ -285,6 +320,7 @@ mod tests {
     fn appo(lambda: [f32; 2], sigma: f32) -> Appo<2> {
         let mut a = Appo::new(AppoConfig {
             sigma_init: sigma,
+            sigma_max: sigma.max(1.0),
             ..Default::default()
         })
         .unwrap();
@@ -301,7 +337,7 @@ mod tests {
             limit: [25.0, 25.0],
             horizon: 10.0,
         };
-        for sigma in [0.5, 2.0, 10.0] {
+        for sigma in [0.05, 0.5, 2.0] {
             check_gradient(&appo([0.3, 0.01], sigma), &costs, &s, 0.2);
         }
     }
@@ -318,17 +354,16 @@ mod tests {
                 limit: [25.0, 25.0],
                 horizon: 10.0,
             };
-            let sigma = 4.0;
+            let sigma = 0.4;
             let a = appo(lambda, sigma);
             let mut got = [0.0; 5];
             let loss = a.policy_loss(&costs, &s, clip, &mut got);
-            let gap = costs.step_gap();
+            let phi = costs.constraint(&loss.cost_surrogate);
             for t in 0..n {
                 let r = ratio(s[t].log_ratio);
                 let mut want = -clipped_min(r, s[t].reward_advantage, clip).1;
                 for i in 0..2 {
-                    let phi = loss.cost_surrogate[i] + gap[i];
-                    let w = (lambda[i] + sigma * phi).max(0.0);
+                    let w = (lambda[i] + sigma * phi[i]).max(0.0);
                     want += w * clipped_max(r, s[t].cost_advantage[i], clip).1;
                 }
                 want *= r / n as f32;
@@ -356,14 +391,32 @@ mod tests {
         assert_eq!(l.loss, -l.reward_surrogate);
     }
 
-    /// λ and σ rules against values computed by hand.
+    #[test]
+    fn stable_penalty_equals_the_paper_form() {
+        for (lambda, sigma, phi) in [
+            (0.5f32, 0.2f32, 3.0f32),
+            (2.0, 0.5, -10.0),
+            (0.0, 1.0, -1.0),
+            (1.0, 4.0, 0.1),
+        ] {
+            let base = lambda / sigma;
+            let shifted = (base + phi).max(0.0);
+            let paper = 0.5 * sigma * (shifted * shifted - base * base);
+            assert!((multiplier_penalty(lambda, sigma, phi) - paper).abs() < 1e-5);
+        }
+        // σ → 0 leaves the Lagrangian term λφ (PDO).
+        assert!((multiplier_penalty(2.0, 1e-6, 3.0) - 6.0).abs() < 1e-4);
+    }
+
+    /// λ and σ rules (eq. 13, 17) against values computed by hand, with H = 10.
     #[test]
     fn multiplier_rules_step_by_step() {
         let mut a = Appo::<2>::new(AppoConfig {
             lambda_init: 0.5,
-            sigma_init: 2.0,
+            lambda_max: 100.0,
+            sigma_init: 0.2,
             rho: 1.5,
-            sigma_max: 4.0,
+            sigma_max: 0.4,
             update_lambda: true,
         })
         .unwrap();
@@ -372,24 +425,23 @@ mod tests {
             limit: [25.0, 25.0],
             horizon: 10.0,
         };
-        // gap = (0.5, −1.5); ν = √(0.5² + max(−1.5, −0.25)²) = √(0.25 + 0.0625) = 0.5590
-        // φ = L_c + gap = (0.1 + 0.5, −0.2 − 1.5) = (0.6, −1.7)
-        // λ = (max(0.5 + 2·0.6, 0), max(0.5 − 2·1.7, 0)) = (1.7, 0)
-        // ν = 0.559 > 1/σ = 0.5 → σ = 3
+        // φ = J + H·L_c − b = (30 + 1 − 25, 10 − 2 − 25) = (6, −17)
+        // ν = √(max(6, −2.5)² + max(−17, −2.5)²) = √(36 + 6.25) = 6.5 > 1/σ = 5 → σ = 0.3
+        // λ = (max(0.5 + 0.2·6, 0), max(0.5 − 0.2·17, 0)) = (1.7, 0)
         a.after_update(&costs, &[0.1, -0.2]);
         let m = a.multipliers();
         assert!((m.lambda[0] - 1.7).abs() < 1e-6 && m.lambda[1] == 0.0);
-        assert!((m.nu - 0.559_017).abs() < 1e-5);
-        assert_eq!(m.sigma, 3.0);
-        // gap unchanged; ν = √(0.25 + max(−1.5, 0)²) = √(0.25 + 0) = 0.5 > 1/3 → σ = min(4.5, 4)
-        // φ = (0 + 0.5, 0 − 1.5): λ = (1.7 + 3·0.5, max(0 − 4.5, 0)) = (3.2, 0)
+        assert!((m.nu - 6.5).abs() < 1e-5);
+        assert!((m.sigma - 0.3).abs() < 1e-7);
+        // φ = (5, −15); ν = √(max(5, −5.67)² + max(−15, 0)²) = 5 > 3.33 → σ = min(0.45, 0.4)
+        // λ = (1.7 + 0.3·5, max(0 − 4.5, 0)) = (3.2, 0)
         a.after_update(&costs, &[0.0, 0.0]);
         let m = a.multipliers();
         assert!((m.lambda[0] - 3.2).abs() < 1e-6 && m.lambda[1] == 0.0);
-        assert!((m.nu - 0.5).abs() < 1e-6);
-        assert_eq!(m.sigma, 4.0);
-        // Satisfied with margin: gap = (−0.5, −1.5), ν = √(max(−0.5, −0.8)² + max(−1.5, 0)²)
-        // = 0.5 > 0.25 → σ stays at its bound 4.
+        assert!((m.nu - 5.0).abs() < 1e-5);
+        assert_eq!(m.sigma, 0.4);
+        // Satisfied: φ = (−5, −15), ν = √(max(−5, −8)² + max(−15, 0)²) = 5 > 2.5: σ stays at its
+        // bound; λ = (max(3.2 − 0.4·5, 0), 0) = (1.2, 0).
         let safe = CostEstimate {
             episode_cost: [20.0, 10.0],
             limit: [25.0, 25.0],
@@ -397,8 +449,36 @@ mod tests {
         };
         a.after_update(&safe, &[0.0, 0.0]);
         let m = a.multipliers();
-        assert!((m.lambda[0] - 1.2).abs() < 1e-6);
-        assert_eq!(m.sigma, 4.0);
+        assert!((m.lambda[0] - 1.2).abs() < 1e-5);
+        assert_eq!(m.sigma, 0.4);
+        // A non-finite constraint changes nothing.
+        a.after_update(&safe, &[f32::NAN, 0.0]);
+        assert_eq!(a.multipliers().lambda, m.lambda);
+        assert_eq!(a.multipliers().sigma, m.sigma);
+    }
+
+    /// On the benchmarks' scale (H = 1000, b = 25) the defaults grow σ only for a violation above
+    /// 1/σ_0 = 20 per episode, whatever H is.
+    #[test]
+    fn default_sigma_threshold_is_in_episodic_units() {
+        for horizon in [1.0, 1000.0] {
+            let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+            let mild = CostEstimate {
+                episode_cost: [40.0],
+                limit: [25.0],
+                horizon,
+            };
+            a.after_update(&mild, &[0.0]);
+            assert_eq!(a.multipliers().sigma, 0.05);
+            assert!((a.multipliers().lambda[0] - 0.75).abs() < 1e-6);
+            let bad = CostEstimate {
+                episode_cost: [60.0],
+                limit: [25.0],
+                horizon,
+            };
+            a.after_update(&bad, &[0.0]);
+            assert!((a.multipliers().sigma - 0.055).abs() < 1e-7);
+        }
     }
 
     #[test]
@@ -406,6 +486,7 @@ mod tests {
         let mut a = Appo::<1>::new(AppoConfig {
             sigma_init: 1.0,
             rho: 2.0,
+            sigma_max: 10.0,
             ..Default::default()
         })
         .unwrap();

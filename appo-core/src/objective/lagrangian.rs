@@ -1,5 +1,10 @@
 //! PDO / PPO-Lagrangian (Chow et al. 2017; Ray, Achiam & Amodei 2019), as OmniSafe implements
-//! it: APPO's σ = 0 ablation.
+//! it. APPO reduces to a Lagrangian method at σ = 0; OmniSafe's form differs from that limit in
+//! two ways kept here: the combined advantage's `1/(1+λ)` normaliser and Adam on λ.
+//!
+//! Deviations from OmniSafe: `J_c` is this rollout's mean episode cost (OmniSafe averages a
+//! window of the last 100 finished episodes, which adds lag), and λ has an upper bound (OmniSafe:
+//! none by default; here 100).
 //!
 //! Before each policy update the multiplier takes one ascent step on `λ_i (J_ci(π_old) − b_i)`
 //! and is projected onto `[0, λ_max]`:

@@ -51,13 +51,14 @@ pub struct CostEstimate<const M: usize> {
 }
 
 impl<const M: usize> CostEstimate<M> {
-    /// `(J_{c_i}(π_old) − b_i) / H`: the constraint gap on the per-step scale of the surrogates.
-    pub fn step_gap(&self) -> [f32; M] {
-        let mut gap = [0.0; M];
+    /// The linearised constraints of eq. (4–5) in episodic units,
+    /// `φ_i = J_ci(π_old) + H·L_ci − b_i`, for cost surrogates `L_ci` (see [`appo`]).
+    pub fn constraint(&self, cost_surrogate: &[f32; M]) -> [f32; M] {
+        let mut phi = [0.0; M];
         for i in 0..M {
-            gap[i] = (self.episode_cost[i] - self.limit[i]) / self.horizon;
+            phi[i] = self.episode_cost[i] + self.horizon * cost_surrogate[i] - self.limit[i];
         }
-        gap
+        phi
     }
 }
 
@@ -151,7 +152,7 @@ pub trait Objective<const M: usize> {
 #[inline]
 pub fn clipped_min(ratio: f32, advantage: f32, clip: f32) -> (f32, f32) {
     let unclipped = ratio * advantage;
-    let clipped = ratio.clamp(1.0 - clip, 1.0 + clip) * advantage;
+    let clipped = clip_ratio(ratio, clip) * advantage;
     if unclipped <= clipped {
         (unclipped, advantage)
     } else {
@@ -164,12 +165,18 @@ pub fn clipped_min(ratio: f32, advantage: f32, clip: f32) -> (f32, f32) {
 #[inline]
 pub fn clipped_max(ratio: f32, advantage: f32, clip: f32) -> (f32, f32) {
     let unclipped = ratio * advantage;
-    let clipped = ratio.clamp(1.0 - clip, 1.0 + clip) * advantage;
+    let clipped = clip_ratio(ratio, clip) * advantage;
     if unclipped >= clipped {
         (unclipped, advantage)
     } else {
         (clipped, 0.0)
     }
+}
+
+/// `clip(r, 1 − ε, 1 + ε)` by comparisons (no panic path for any ε).
+#[inline]
+fn clip_ratio(ratio: f32, clip: f32) -> f32 {
+    math::min(math::max(ratio, 1.0 - clip), 1.0 + clip)
 }
 
 /// The importance ratio `r = exp(log_ratio)`.
