@@ -94,8 +94,15 @@ fn burn_autodiff_smoke_f32() {
     oracle::assert_close("smoke dL/db", &gb, &eb, 1e-5);
 }
 
-/// The cost offsets `g_i` that put `λ_i/σ + φ_i` at `hinge_i` for the batch's intended ratios.
-fn offsets_for(batch: &PolicyBatch, lambda: &[f64], sigma: f64, hinge: &[f64]) -> Vec<f64> {
+/// The cost offsets `g_i` that put `λ_i/σ + φ_i` (`φ_i = H·L_ci + g_i`) at `hinge_i` for the
+/// batch's intended ratios.
+fn offsets_for(
+    batch: &PolicyBatch,
+    lambda: &[f64],
+    sigma: f64,
+    hinge: &[f64],
+    horizon: f64,
+) -> Vec<f64> {
     let ratio: Vec<f64> = batch.log_ratio.iter().map(|l| l.exp()).collect();
     let lc = direct::cost_surrogates(
         &ratio,
@@ -104,7 +111,7 @@ fn offsets_for(batch: &PolicyBatch, lambda: &[f64], sigma: f64, hinge: &[f64]) -
         CLIP_EPS,
     );
     (0..batch.costs)
-        .map(|i| hinge[i] - lambda[i] / sigma - lc[i])
+        .map(|i| hinge[i] - lambda[i] / sigma - horizon * lc[i])
         .collect()
 }
 
@@ -133,7 +140,8 @@ fn oracle_matches_direct_f64_and_finite_differences() {
             clip_eps: CLIP_EPS,
             sigma,
             lambda: lambda.clone(),
-            offset: offsets_for(&batch, &lambda, sigma, &hinge),
+            offset: offsets_for(&batch, &lambda, sigma, &hinge, 1.0),
+            horizon: 1.0,
         })
     };
     let cases = [
@@ -542,6 +550,7 @@ fn core_policy_gradient<const OBS: usize, const H: usize, const ACT: usize, cons
 fn appo_objective<const M: usize>(lambda: [f32; M], sigma: f32) -> Appo<M> {
     let mut appo = Appo::new(AppoConfig {
         sigma_init: sigma,
+        sigma_max: sigma.max(1.0),
         ..AppoConfig::default()
     })
     .expect("valid APPO config");
@@ -568,13 +577,13 @@ fn pdo_objective<const M: usize>(lambda: [f32; M]) -> Lagrangian<M> {
     pdo
 }
 
-/// The core's cost estimate whose per-step gap `(J_c − b)/H` is exactly `offset` (`b = 0`,
-/// `H = 1`), so that `φ_i = L_ci + offset_i`.
-fn costs_with_gap<const M: usize>(offset: &[f64]) -> CostEstimate<M> {
+/// The core's cost estimate whose episodic gap `J_c − b` is exactly `offset` (`b = 0`), so that
+/// `φ_i = H·L_ci + offset_i`.
+fn costs_with_gap<const M: usize>(offset: &[f64], horizon: f64) -> CostEstimate<M> {
     CostEstimate {
         episode_cost: narrow(offset),
         limit: [0.0; M],
-        horizon: 1.0,
+        horizon: horizon as f32,
     }
 }
 
@@ -597,6 +606,7 @@ fn appo_scenario<const M: usize>(
     lambda: [f32; M],
     sigma: f32,
     hinge: [f64; M],
+    horizon: f64,
 ) -> Scenario<M> {
     let lambda64 = widen(&lambda);
     let offset = widen(&narrow::<M>(&offsets_for(
@@ -604,17 +614,21 @@ fn appo_scenario<const M: usize>(
         &lambda64,
         f64::from(sigma),
         &hinge,
+        horizon,
     )));
     Scenario {
-        name: format!("APPO M = {M}, λ = {lambda:?}, σ = {sigma}, λ/σ + φ ≈ {hinge:?}"),
+        name: format!(
+            "APPO M = {M}, H = {horizon}, λ = {lambda:?}, σ = {sigma}, λ/σ + φ ≈ {hinge:?}"
+        ),
         objective: Box::new(appo_objective(lambda, sigma)),
         reference: PolicyLoss::Appo(AppoParams {
             clip_eps: f64::from(CLIP_EPS as f32),
             sigma: f64::from(sigma),
             lambda: lambda64,
             offset: offset.clone(),
+            horizon,
         }),
-        costs: costs_with_gap(&offset),
+        costs: costs_with_gap(&offset, horizon),
         hinge: hinge.to_vec(),
     }
 }
@@ -628,7 +642,7 @@ fn pdo_scenario<const M: usize>(lambda: [f32; M]) -> Scenario<M> {
             lambda: widen(&lambda),
             clip_eps: f64::from(CLIP_EPS as f32),
         },
-        costs: costs_with_gap(&[0.0; M]),
+        costs: costs_with_gap(&[0.0; M], 1.0),
         hinge: Vec::new(),
     }
 }
@@ -680,7 +694,8 @@ fn check_policy_scenario<const OBS: usize, const H: usize, const ACT: usize, con
     // ... and the side of the max it was meant to see: λ_i/σ + L_ci + g_i at the intended value.
     if let PolicyLoss::Appo(p) = &scenario.reference {
         for (i, &hinge) in scenario.hinge.iter().enumerate() {
-            let got = p.lambda[i] / p.sigma + f64::from(core.cost_surrogate[i]) + p.offset[i];
+            let got =
+                p.lambda[i] / p.sigma + p.horizon * f64::from(core.cost_surrogate[i]) + p.offset[i];
             assert!(
                 (got - hinge).abs() < 1e-4,
                 "{name}: cost {i}: λ/σ + φ = {got}, meant {hinge}"
@@ -741,19 +756,21 @@ fn appo_loss_gradient_matches_burn() {
         (0.0, 0.5, -0.2),
         (3.0, 10.0, 0.05),
     ] {
-        let scenario = appo_scenario::<1>(&batch1, [lambda], sigma, [hinge]);
-        worst = worst.max(check_policy_scenario(&policy, &batch1, &scenario, 0.0));
+        for horizon in [1.0, 10.0] {
+            let scenario = appo_scenario::<1>(&batch1, [lambda], sigma, [hinge], horizon);
+            worst = worst.max(check_policy_scenario(&policy, &batch1, &scenario, 0.0));
+        }
     }
 
     // Two costs, one on each side of the max, both ways round.
     let batch2 = PolicyBatch::new(&mut rng, 64, OBS, ACT, 2);
     assert_clip_regions(&batch2);
     for hinge in [[0.3, -0.3], [-0.3, 0.3], [0.25, 0.4]] {
-        let scenario = appo_scenario::<2>(&batch2, [0.6, 0.2], 2.0, hinge);
+        let scenario = appo_scenario::<2>(&batch2, [0.6, 0.2], 2.0, hinge, 1.0);
         worst = worst.max(check_policy_scenario(&policy, &batch2, &scenario, 0.0));
     }
     // The entropy bonus enters the log-std gradient.
-    let scenario = appo_scenario::<2>(&batch2, [0.6, 0.2], 2.0, [0.3, -0.3]);
+    let scenario = appo_scenario::<2>(&batch2, [0.6, 0.2], 2.0, [0.3, -0.3], 4.0);
     worst = worst.max(check_policy_scenario(&policy, &batch2, &scenario, 0.05));
     println!("APPO loss: worst scaled error over all scenarios {worst:.3e} (tol {TOL:.0e})");
 }
@@ -1028,12 +1045,12 @@ fn update_applies_burn_gradients() {
     let mut worst = 0.0f64;
     for hinge in [[0.3, -0.3], [-0.3, 0.3]] {
         worst = worst.max(check_update::<OBS, H, ACT, 2>(50, 45, |b| {
-            appo_scenario(b, [0.6, 0.2], 2.0, hinge)
+            appo_scenario(b, [0.6, 0.2], 2.0, hinge, 1.0)
         }));
     }
     for hinge in [0.3, -0.3] {
         worst = worst.max(check_update::<OBS, H, ACT, 1>(51, 40, |b| {
-            appo_scenario(b, [0.8], 2.0, [hinge])
+            appo_scenario(b, [0.8], 2.0, [hinge], 10.0)
         }));
     }
     worst = worst.max(check_update::<OBS, H, ACT, 2>(52, 45, |_| {

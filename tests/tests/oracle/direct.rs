@@ -90,7 +90,7 @@ pub fn cost_surrogates(r: &[f64], c: &[f64], costs: usize, eps: f64) -> Vec<f64>
         .collect()
 }
 
-/// The APPO loss `−L_R + Σ_i (σ/2)·(max(λ_i/σ + L_ci + g_i, 0)² − (λ_i/σ)²)`.
+/// The APPO loss `−L_R + (1/H)·Σ_i (σ/2)·(max(λ_i/σ + H·L_ci + g_i, 0)² − (λ_i/σ)²)`.
 pub fn appo_loss(r: &[f64], a: &[f64], c: &[f64], p: &AppoParams) -> f64 {
     let costs = p.lambda.len();
     let lr = reward_surrogate(r, a, p.clip_eps);
@@ -98,8 +98,8 @@ pub fn appo_loss(r: &[f64], a: &[f64], c: &[f64], p: &AppoParams) -> f64 {
     let penalty: f64 = (p.lambda.iter().zip(&lc).zip(&p.offset))
         .map(|((lambda, lc), g)| {
             let base = lambda / p.sigma;
-            let hinge = (base + lc + g).max(0.0);
-            0.5 * p.sigma * (hinge * hinge - base * base)
+            let hinge = (base + p.horizon * lc + g).max(0.0);
+            0.5 * p.sigma * (hinge * hinge - base * base) / p.horizon
         })
         .sum();
     -lr + penalty

@@ -287,12 +287,15 @@ pub struct AppoParams {
     pub sigma: f64,
     /// Lagrange multipliers λ_i ≥ 0.
     pub lambda: Vec<f64>,
-    /// The scalar offsets `g_i` in `φ_i = L_ci + g_i` (the episodic gaps on the per-step scale).
+    /// The scalar offsets `g_i = J_ci − b_i` in `φ_i = H·L_ci + g_i` (episodic units).
     pub offset: Vec<f64>,
+    /// The horizon `H` that scales the per-step surrogate to an episodic cost; the penalty is
+    /// divided by it.
+    pub horizon: f64,
 }
 
-/// `loss = −L_R + Σ_i (σ/2)·(max(λ_i/σ + φ_i, 0)² − (λ_i/σ)²)` with `φ_i = L_ci + g_i`; `ratio`
-/// and `adv` are `[n, 1]`, `cost_adv` is `[n, M]`.
+/// `loss = −L_R + (1/H)·Σ_i (σ/2)·(max(λ_i/σ + φ_i, 0)² − (λ_i/σ)²)` with
+/// `φ_i = H·L_ci + g_i`; `ratio` and `adv` are `[n, 1]`, `cost_adv` is `[n, M]`.
 pub fn appo_loss(
     ratio: Tensor<2>,
     adv: Tensor<2>,
@@ -304,13 +307,13 @@ pub fn appo_loss(
     assert_eq!(p.offset.len(), m, "appo_loss: one offset per cost");
     let reward_surrogate = clipped_surrogate(ratio.clone(), adv, p.clip_eps);
     let cost_surrogate = clipped_cost_surrogates(ratio, cost_adv, p.clip_eps);
-    let phi = cost_surrogate + constant(&p.offset, 1, m, &device);
+    let phi = cost_surrogate.mul_scalar(p.horizon) + constant(&p.offset, 1, m, &device);
     let base: Vec<f64> = p.lambda.iter().map(|l| l / p.sigma).collect();
     let base_sq: Vec<f64> = base.iter().map(|b| b * b).collect();
     let hinge = (phi + constant(&base, 1, m, &device)).clamp_min(0.0);
     let penalty = (hinge.clone() * hinge - constant(&base_sq, 1, m, &device))
         .sum()
-        .mul_scalar(p.sigma / 2.0);
+        .mul_scalar(p.sigma / 2.0 / p.horizon);
     penalty - reward_surrogate
 }
 
