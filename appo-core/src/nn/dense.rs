@@ -5,6 +5,9 @@ use super::{TILE, Tile};
 /// Outputs (forward) or inputs (backward) that share one pass over the other dimension.
 const BLOCK: usize = 4;
 
+/// Weight-gradient rows that share one pass over a tile's inputs.
+const GRAD_ROWS: usize = 2;
+
 /// A dense layer from `I` inputs to `O` outputs. `weight[o][k]` multiplies input `k` for output
 /// `o`; the layout is row-major (out × in), as in PyTorch's `nn.Linear`.
 #[derive(Clone, Debug, PartialEq)]
@@ -110,20 +113,20 @@ impl<const I: usize, const O: usize> Dense<I, O> {
             }
         }
         let mut o = 0;
-        while o + 2 <= O {
-            let mut rows = [grad.weight[o], grad.weight[o + 1]];
+        while o + GRAD_ROWS <= O {
+            let mut rows = [[0.0f32; I]; GRAD_ROWS];
+            rows.copy_from_slice(&grad.weight[o..o + GRAD_ROWS]);
             for t in 0..n {
                 let xt = &xs[t];
-                for b in 0..2 {
+                for b in 0..GRAD_ROWS {
                     let d = dy[o + b][t];
                     for k in 0..I {
                         rows[b][k] += d * xt[k];
                     }
                 }
             }
-            grad.weight[o] = rows[0];
-            grad.weight[o + 1] = rows[1];
-            o += 2;
+            grad.weight[o..o + GRAD_ROWS].copy_from_slice(&rows);
+            o += GRAD_ROWS;
         }
         while o < O {
             let row = &mut grad.weight[o];

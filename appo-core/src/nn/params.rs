@@ -98,14 +98,30 @@ impl<const I: usize, const H: usize, const O: usize> Parameters for Mlp<I, H, O>
     }
 }
 
-/// Euclidean norm of all values, squares summed in visit order.
+/// Lanes of the fixed-order sum in [`grad_norm`].
+const NORM_LANES: usize = 16;
+
+/// Euclidean norm of all values. The squares of each tensor go into 16 partial sums by index
+/// modulo 16 (in index order), the partial sums of all tensors are added lane by lane in visit
+/// order, and the 16 lanes last, in lane order: a fixed order that vectorises on the host and is
+/// computed the same way, one value at a time, on a device.
 pub fn grad_norm<P: Parameters>(grad: &P) -> f32 {
-    let mut sum = 0.0f32;
+    let mut lanes = [0.0f32; NORM_LANES];
     grad.visit(&mut |s| {
-        for &g in s {
-            sum += g * g;
+        let mut chunks = s.chunks_exact(NORM_LANES);
+        for chunk in &mut chunks {
+            for (lane, &g) in lanes.iter_mut().zip(chunk) {
+                *lane += g * g;
+            }
+        }
+        for (lane, &g) in lanes.iter_mut().zip(chunks.remainder()) {
+            *lane += g * g;
         }
     });
+    let mut sum = 0.0f32;
+    for lane in lanes {
+        sum += lane;
+    }
     math::sqrt(sum)
 }
 
