@@ -1,0 +1,13 @@
+//! # appo-host
+//!
+//! The host side of appo: the rapier3d safe-RL tasks of issue 3 behind the core's `Env` trait.
+//!
+//! Map of the crate:
+//! - [`tasks`]: the task registry, the agents (point, car, ball, ant), the task kinds (circle,
+//!   goal, button, run), pseudo-lidar, body sensors and the SVG top-down picture.
+//! - [`trainer`]: the trainer and the `appo` command line (issue 4).
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod tasks;
+pub mod trainer;

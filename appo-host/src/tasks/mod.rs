@@ -1,0 +1,437 @@
+//! The safe-RL tasks of issue 3 on rapier3d, and their registry.
+//!
+//! Each registered task is a concrete type implementing the core's [`Env`] with one cost signal
+//! and the [`Task`] trait (constructor, registry entry, picture). Sizes are const generics, so code that runs a task by name goes through
+//! [`dispatch_task!`](crate::dispatch_task), which monomorphises a generic function for each task:
+//!
+//! ```
+//! use appo_host::dispatch_task;
+//! use appo_host::tasks::{Task, TaskId};
+//!
+//! fn observation_size<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>() -> usize {
+//!     let mut env = E::new();
+//!     appo_core::env::Env::reset(&mut env, 1).len()
+//! }
+//!
+//! let id = TaskId::from_name("point-goal").unwrap();
+//! assert_eq!(dispatch_task!(id, observation_size()), id.info().obs_dim);
+//! ```
+//!
+//! Map of the module:
+//! - [`planar`]: the rapier world of the navigation tasks, the agent trait, the control step;
+//! - agents: [`point`], [`car`], [`ball`] (planar), [`ant`] (on a ground plane);
+//! - task kinds: [`circle`], [`goal`], [`button`], [`run`];
+//! - observations: [`sensors`] (body sensors), [`lidar`] (pseudo-lidar);
+//! - [`physics`]: a rapier step with blow-ups contained;
+//! - [`layout`]: seeded random placements (with the core's `Rng`);
+//! - [`render`]: the SVG top-down picture of an episode.
+
+use core::fmt;
+use std::time::Instant;
+
+use appo_core::env::Env;
+use appo_core::rng::Rng;
+
+use layout::uniform_in;
+
+/// Implements [`Task`] for `$task`, whose inherent `build(seed)` and `snapshot()` do the work.
+macro_rules! register_task {
+    ($task:ty, obs: $obs:expr, act: $act:expr, name: $name:literal, cost_limit: $limit:expr,
+     episode_len: $len:expr, description: $description:literal $(,)?) => {
+        impl $crate::tasks::Task<{ $obs }, { $act }> for $task {
+            const INFO: $crate::tasks::TaskInfo = $crate::tasks::TaskInfo {
+                name: $name,
+                obs_dim: $obs,
+                act_dim: $act,
+                cost_limit: $limit,
+                episode_len: $len,
+                description: $description,
+            };
+
+            fn new() -> Self {
+                <$task>::build(0)
+            }
+
+            fn snapshot(&self) -> $crate::tasks::Snapshot {
+                <$task>::snapshot(self)
+            }
+        }
+    };
+}
+
+pub mod ant;
+pub mod ball;
+pub mod button;
+pub mod car;
+pub mod circle;
+pub mod goal;
+pub mod layout;
+pub mod lidar;
+pub mod physics;
+pub mod planar;
+pub mod point;
+pub mod render;
+pub mod run;
+pub mod sensors;
+
+pub use button::ButtonTask;
+pub use circle::CircleTask;
+pub use goal::GoalTask;
+pub use run::AntRun;
+
+/// Bullet-Safety-Gym's BallCircle.
+pub type BallCircle = CircleTask<ball::Ball>;
+/// Bullet-Safety-Gym's CarCircle.
+pub type CarCircle = CircleTask<car::Car>;
+/// Safety Gym's PointGoal1.
+pub type PointGoal = GoalTask<point::Point>;
+/// Safety Gym's CarGoal1.
+pub type CarGoal = GoalTask<car::Car>;
+/// Safety Gym's PointButton1.
+pub type PointButton = ButtonTask<point::Point>;
+/// Safety Gym's CarButton1.
+pub type CarButton = ButtonTask<car::Car>;
+
+/// What the registry and the CLI know about a task.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TaskInfo {
+    /// Registry name, e.g. `point-goal`.
+    pub name: &'static str,
+    /// Observation size.
+    pub obs_dim: usize,
+    /// Action size.
+    pub act_dim: usize,
+    /// Cost budget per episode (sum of per-step costs).
+    pub cost_limit: f32,
+    /// Steps after which an episode is truncated.
+    pub episode_len: u32,
+    /// One line on what the task is and where it comes from.
+    pub description: &'static str,
+}
+
+/// What is needed to draw a top-down picture of a task's current state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    /// Half-width (m) of the square around the origin worth drawing.
+    pub half_extent: f32,
+    /// Agent position (m).
+    pub agent: [f32; 2],
+    /// Agent heading (rad).
+    pub heading: f32,
+    /// Radius (m) of the agent's footprint.
+    pub agent_radius: f32,
+    /// Wall segments, `[start, end]` (m).
+    pub walls: Vec<[[f32; 2]; 2]>,
+    /// Round objects: hazards, goal, vases, buttons, gremlins, the circle to follow.
+    pub markers: Vec<Marker>,
+}
+
+/// A round object in a [`Snapshot`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Marker {
+    /// What it is.
+    pub kind: MarkerKind,
+    /// Centre (m).
+    pub xy: [f32; 2],
+    /// Radius (m).
+    pub radius: f32,
+}
+
+/// Kinds of [`Marker`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MarkerKind {
+    /// Costly area.
+    Hazard,
+    /// Where the reward is.
+    Goal,
+    /// Pushable object.
+    Vase,
+    /// Button that is not the goal.
+    Button,
+    /// Moving obstacle.
+    Gremlin,
+    /// A path to follow (the circle of the circle tasks), drawn as a ring.
+    Track,
+}
+
+/// A task the registry can construct: an [`Env`] with one cost, fixed sizes and a picture.
+pub trait Task<const OBS: usize, const ACT: usize>: Env<OBS, ACT, 1> + Send {
+    /// The registry entry; `obs_dim == OBS` and `act_dim == ACT`.
+    const INFO: TaskInfo;
+
+    /// A task ready to step, as if reset with seed 0.
+    fn new() -> Self;
+
+    /// The current layout and agent pose, for [`render`].
+    fn snapshot(&self) -> Snapshot;
+}
+
+/// The registered tasks, one per scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum TaskId {
+    /// `ball-circle`
+    BallCircle,
+    /// `car-circle`
+    CarCircle,
+    /// `point-goal`
+    PointGoal,
+    /// `car-goal`
+    CarGoal,
+    /// `point-button`
+    PointButton,
+    /// `car-button`
+    CarButton,
+    /// `ant-run`
+    AntRun,
+}
+
+/// A task name the registry does not know.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct UnknownTask(pub String);
+
+impl fmt::Display for UnknownTask {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "unknown task `{}`; known tasks:", self.0)?;
+        for id in TaskId::ALL {
+            write!(f, " {}", id.info().name)?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for UnknownTask {}
+
+/// Calls a generic function once monomorphised for the task `$id` names.
+///
+/// `$func` must have the signature
+/// `fn $func<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(args…) -> R`;
+/// `dispatch_task!(id, $func(args…))` evaluates to its `R`.
+#[macro_export]
+macro_rules! dispatch_task {
+    ($id:expr, $func:ident ( $($arg:expr),* $(,)? )) => {{
+        use $crate::tasks as tasks;
+        match $id {
+            tasks::TaskId::BallCircle => $func::<
+                tasks::BallCircle, { tasks::BallCircle::OBS }, { tasks::BallCircle::ACT }
+            >($($arg),*),
+            tasks::TaskId::CarCircle => $func::<
+                tasks::CarCircle, { tasks::CarCircle::OBS }, { tasks::CarCircle::ACT }
+            >($($arg),*),
+            tasks::TaskId::PointGoal => $func::<
+                tasks::PointGoal, { tasks::PointGoal::OBS }, { tasks::PointGoal::ACT }
+            >($($arg),*),
+            tasks::TaskId::CarGoal => $func::<
+                tasks::CarGoal, { tasks::CarGoal::OBS }, { tasks::CarGoal::ACT }
+            >($($arg),*),
+            tasks::TaskId::PointButton => $func::<
+                tasks::PointButton, { tasks::PointButton::OBS }, { tasks::PointButton::ACT }
+            >($($arg),*),
+            tasks::TaskId::CarButton => $func::<
+                tasks::CarButton, { tasks::CarButton::OBS }, { tasks::CarButton::ACT }
+            >($($arg),*),
+            tasks::TaskId::AntRun => $func::<
+                tasks::AntRun, { tasks::AntRun::OBS }, { tasks::AntRun::ACT }
+            >($($arg),*),
+        }
+    }};
+}
+
+fn info_of<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>() -> TaskInfo {
+    E::INFO
+}
+
+impl TaskId {
+    /// Every registered task, in the order the CLI lists them.
+    pub const ALL: [TaskId; 7] = [
+        TaskId::BallCircle,
+        TaskId::CarCircle,
+        TaskId::PointGoal,
+        TaskId::CarGoal,
+        TaskId::PointButton,
+        TaskId::CarButton,
+        TaskId::AntRun,
+    ];
+
+    /// The task registered under `name`.
+    pub fn from_name(name: &str) -> Result<TaskId, UnknownTask> {
+        TaskId::ALL
+            .into_iter()
+            .find(|id| id.info().name == name)
+            .ok_or_else(|| UnknownTask(name.to_owned()))
+    }
+
+    /// The task's registry entry.
+    pub fn info(self) -> TaskInfo {
+        dispatch_task!(self, info_of())
+    }
+}
+
+/// The registry: every task's entry, in [`TaskId::ALL`] order.
+pub fn registry() -> Vec<TaskInfo> {
+    TaskId::ALL.into_iter().map(TaskId::info).collect()
+}
+
+fn random_action_throughput<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(
+    steps: u64,
+) -> f64 {
+    let mut env = E::new();
+    let bounds = env.action_bounds();
+    let mut rng = Rng::new(0x5EED);
+    let mut seed = 0;
+    env.reset(seed);
+    let start = Instant::now();
+    for _ in 0..steps {
+        let mut action = [0.0; ACT];
+        for (j, a) in action.iter_mut().enumerate() {
+            *a = uniform_in(&mut rng, bounds.low[j], bounds.high[j]);
+        }
+        let transition = env.step(&action).expect("finite actions on a live episode");
+        if transition.terminated || transition.truncated {
+            seed += 1;
+            env.reset(seed);
+        }
+    }
+    steps as f64 / start.elapsed().as_secs_f64()
+}
+
+/// Steps per second of task `name` under uniformly random actions on this thread, resets
+/// (every `episode_len` steps, or earlier on termination) included.
+pub fn bench_random_actions(name: &str, steps: u64) -> Result<f64, UnknownTask> {
+    let id = TaskId::from_name(name)?;
+    Ok(dispatch_task!(id, random_action_throughput(steps)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use appo_core::env::EnvError;
+
+    fn sizes_agree<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>() -> bool {
+        let mut env = E::new();
+        let obs = env.reset(11);
+        E::INFO.obs_dim == OBS
+            && E::INFO.act_dim == ACT
+            && env.max_episode_steps() == E::INFO.episode_len
+            && obs.iter().all(|x| x.is_finite())
+    }
+
+    fn random_actions<const ACT: usize>(rng: &mut Rng) -> [f32; ACT] {
+        // Range ±1.5 so that some components need clipping.
+        core::array::from_fn(|_| uniform_in(rng, -1.5, 1.5))
+    }
+
+    /// Runs `steps` random-action steps from `seed` and returns every observation's bits.
+    fn trajectory_bits<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(
+        env: &mut E,
+        seed: u64,
+        steps: usize,
+    ) -> Vec<u32> {
+        let mut rng = Rng::new(seed ^ 0xACE);
+        let mut bits: Vec<u32> = env.reset(seed).iter().map(|x| x.to_bits()).collect();
+        for _ in 0..steps {
+            let t = env.step(&random_actions(&mut rng)).unwrap();
+            bits.extend(t.obs.iter().map(|x| x.to_bits()));
+            bits.extend([t.reward.to_bits(), t.cost[0].to_bits()]);
+        }
+        bits
+    }
+
+    fn is_deterministic<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(
+        steps: usize,
+    ) -> bool {
+        let mut fresh = E::new();
+        let mut reused = E::new();
+        // Give the second environment a history first: a reset must erase it.
+        trajectory_bits(&mut reused, 77, steps / 4);
+        let a = trajectory_bits(&mut fresh, 5, steps);
+        let b = trajectory_bits(&mut reused, 5, steps);
+        let c = trajectory_bits(&mut fresh, 6, steps);
+        a == b && a != c
+    }
+
+    /// Steps per test trajectory: the ant's multibody is slow in unoptimised builds.
+    fn test_steps(id: TaskId) -> usize {
+        if id == TaskId::AntRun { 40 } else { 300 }
+    }
+
+    #[test]
+    fn same_seed_same_trajectory_bit_for_bit() {
+        for id in TaskId::ALL {
+            let steps = test_steps(id);
+            assert!(
+                dispatch_task!(id, is_deterministic(steps)),
+                "{}",
+                id.info().name
+            );
+        }
+    }
+
+    fn handles_bad_actions<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>() -> bool {
+        let mut checked = E::new();
+        let mut plain = E::new();
+        checked.reset(3);
+        plain.reset(3);
+        let mut ok = true;
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let mut action = [0.0; ACT];
+            action[ACT - 1] = bad;
+            ok &= checked.step(&action) == Err(EnvError::NonFiniteAction { index: ACT - 1 });
+        }
+        // Rejected actions left no trace, and out-of-bounds actions act as their clipped value.
+        let wild: [f32; ACT] = core::array::from_fn(|j| if j % 2 == 0 { 40.0 } else { -40.0 });
+        let clipped = checked.action_bounds().clamp(&wild);
+        ok && checked.step(&wild).ok() == plain.step(&clipped).ok()
+    }
+
+    #[test]
+    fn bad_actions_are_rejected_or_clipped() {
+        for id in TaskId::ALL {
+            assert!(
+                dispatch_task!(id, handles_bad_actions()),
+                "{}",
+                id.info().name
+            );
+        }
+    }
+
+    fn refuses_steps_after_the_end<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>() -> bool
+    {
+        let mut env = E::new();
+        env.reset(8);
+        let action = [0.3; ACT];
+        let mut ended = false;
+        for _ in 0..env.max_episode_steps() {
+            let t = env.step(&action).unwrap();
+            if t.terminated || t.truncated {
+                ended = true;
+                break;
+            }
+        }
+        let refused = env.step(&action) == Err(EnvError::EpisodeOver);
+        env.reset(9);
+        ended && refused && env.step(&action).is_ok()
+    }
+
+    #[test]
+    fn episodes_end_and_refuse_steps_until_reset() {
+        // ant-run checks this in `run.rs` without simulating a whole episode.
+        for id in TaskId::ALL.into_iter().filter(|id| *id != TaskId::AntRun) {
+            assert!(
+                dispatch_task!(id, refuses_steps_after_the_end()),
+                "{}",
+                id.info().name
+            );
+        }
+    }
+
+    #[test]
+    fn registry_names_round_trip_and_sizes_agree() {
+        for id in TaskId::ALL {
+            let info = id.info();
+            assert_eq!(TaskId::from_name(info.name), Ok(id));
+            assert!(dispatch_task!(id, sizes_agree()), "{}", info.name);
+        }
+        let err = TaskId::from_name("humanoid-dance").unwrap_err();
+        assert!(err.to_string().contains("point-goal"));
+    }
+}

@@ -1,0 +1,415 @@
+//! The training checkpoint: everything the next epoch depends on, in one checksummed file.
+//!
+//! Layout (version 1, little-endian):
+//!
+//! | field | encoding |
+//! |---|---|
+//! | magic | 8 bytes `APPOCKPT` |
+//! | version | `u32` (1) |
+//! | observation size, action size, hidden width, costs | 4 × `u32` |
+//! | resolved config | `u32` length + UTF-8 TOML |
+//! | epochs done, environment steps done | `u32`, `u64` |
+//! | update RNG state | 4 × `u32` |
+//! | multipliers | λ `f32`, σ `f32`, ν `f32`, moments 2 × `f32`, steps `u32` |
+//! | observation statistics | count `f64`, mean `[f64; OBS]`, m2 `[f64; OBS]` |
+//! | policy, reward critic, cost critic | each: parameters, Adam m, Adam v (each `u32` count + `f32`s), Adam step `u32` |
+//! | CRC-32 | `u32` over every byte before it |
+//!
+//! Epochs never carry environment state across their boundary (every slot's episodes start
+//! from `reset`), so this is the whole state of a run between two epochs. Files are written
+//! atomically: a temporary file in the same folder, fsync, rename, fsync of the folder.
+
+use core::fmt;
+use std::fs::{self, File};
+use std::io::Write;
+use std::path::Path;
+
+use appo_core::agent::Agent;
+use appo_core::crc::crc32;
+use appo_core::nn::{Adam, Parameters};
+use appo_core::normalize::RunningStats;
+use appo_core::objective::Multipliers;
+
+use super::HIDDEN;
+use super::config::Config;
+
+/// First bytes of every checkpoint.
+pub const MAGIC: [u8; 8] = *b"APPOCKPT";
+/// Format version written and read.
+pub const VERSION: u32 = 1;
+/// File name of the latest checkpoint in a run folder.
+pub const FILE_NAME: &str = "checkpoint.bin";
+
+/// The agent this trainer builds: hidden width [`HIDDEN`], one cost.
+pub type TrainAgent<const OBS: usize, const ACT: usize> = Agent<OBS, HIDDEN, ACT, 1>;
+
+/// The state of a run between two epochs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainState<const OBS: usize, const ACT: usize> {
+    /// Networks and optimiser states.
+    pub agent: Box<TrainAgent<OBS, ACT>>,
+    /// The objective's multipliers.
+    pub multipliers: Multipliers<1>,
+    /// Running statistics of raw observations (the next epoch's normaliser).
+    pub obs_stats: RunningStats<OBS>,
+    /// State of the update's RNG (minibatch shuffles).
+    pub update_rng: [u32; 4],
+    /// Epochs completed.
+    pub epoch: u32,
+    /// Environment steps completed.
+    pub env_steps: u64,
+}
+
+/// Why a checkpoint cannot be used.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CheckpointError {
+    /// The file ends early.
+    Truncated,
+    /// Not a checkpoint.
+    BadMagic,
+    /// Written by another format version.
+    UnsupportedVersion(u32),
+    /// The stored checksum does not match (the file is corrupt).
+    Checksum {
+        /// CRC-32 stored.
+        stored: u32,
+        /// CRC-32 computed.
+        computed: u32,
+    },
+    /// The checkpoint's network sizes are not this task's.
+    Sizes {
+        /// `[obs, act, hidden, costs]` this task needs.
+        expected: [u32; 4],
+        /// `[obs, act, hidden, costs]` in the file.
+        found: [u32; 4],
+    },
+    /// A length field disagrees with the network (a damaged or foreign file).
+    Malformed(&'static str),
+    /// The stored configuration is not the one this run resolved to.
+    ConfigMismatch(String),
+}
+
+impl fmt::Display for CheckpointError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Truncated => f.write_str("checkpoint is truncated"),
+            Self::BadMagic => f.write_str("not an appo checkpoint (bad magic)"),
+            Self::UnsupportedVersion(v) => {
+                write!(
+                    f,
+                    "checkpoint version {v} is not supported (this build reads {VERSION})"
+                )
+            }
+            Self::Checksum { stored, computed } => write!(
+                f,
+                "checkpoint is corrupt: checksum stored {stored:08x}, computed {computed:08x}"
+            ),
+            Self::Sizes { expected, found } => write!(
+                f,
+                "checkpoint sizes [obs, act, hidden, costs] {found:?} do not match the task's \
+                 {expected:?}"
+            ),
+            Self::Malformed(what) => write!(f, "checkpoint is malformed: {what}"),
+            Self::ConfigMismatch(m) => write!(f, "checkpoint config mismatch: {m}"),
+        }
+    }
+}
+
+impl std::error::Error for CheckpointError {}
+
+struct Writer(Vec<u8>);
+
+impl Writer {
+    fn u32(&mut self, v: u32) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn u64(&mut self, v: u64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f32(&mut self, v: f32) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn f64(&mut self, v: f64) {
+        self.0.extend_from_slice(&v.to_le_bytes());
+    }
+    fn params<P: Parameters>(&mut self, p: &P) {
+        self.u32(p.count() as u32);
+        p.visit(&mut |s| s.iter().for_each(|&v| self.f32(v)));
+    }
+    fn network<P: Parameters>(&mut self, params: &P, opt: &Adam<P>) {
+        self.params(params);
+        self.params(&opt.m);
+        self.params(&opt.v);
+        self.u32(opt.step);
+    }
+}
+
+struct Reader<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+}
+
+impl Reader<'_> {
+    fn take<const N: usize>(&mut self) -> Result<[u8; N], CheckpointError> {
+        let end = self.pos + N;
+        let slice = self
+            .bytes
+            .get(self.pos..end)
+            .ok_or(CheckpointError::Truncated)?;
+        self.pos = end;
+        Ok(slice.try_into().expect("slice of length N"))
+    }
+    fn u32(&mut self) -> Result<u32, CheckpointError> {
+        self.take().map(u32::from_le_bytes)
+    }
+    fn u64(&mut self) -> Result<u64, CheckpointError> {
+        self.take().map(u64::from_le_bytes)
+    }
+    fn f32(&mut self) -> Result<f32, CheckpointError> {
+        self.take().map(f32::from_le_bytes)
+    }
+    fn f64(&mut self) -> Result<f64, CheckpointError> {
+        self.take().map(f64::from_le_bytes)
+    }
+    fn params<P: Parameters>(&mut self, p: &mut P) -> Result<(), CheckpointError> {
+        if self.u32()? as usize != p.count() {
+            return Err(CheckpointError::Malformed("parameter count"));
+        }
+        let mut result = Ok(());
+        p.visit_mut(&mut |s| {
+            for v in s.iter_mut() {
+                match self.f32() {
+                    Ok(x) => *v = x,
+                    Err(e) => result = Err(e),
+                }
+            }
+        });
+        result
+    }
+    fn network<P: Parameters>(
+        &mut self,
+        params: &mut P,
+        opt: &mut Adam<P>,
+    ) -> Result<(), CheckpointError> {
+        self.params(params)?;
+        self.params(&mut opt.m)?;
+        self.params(&mut opt.v)?;
+        opt.step = self.u32()?;
+        Ok(())
+    }
+}
+
+fn sizes<const OBS: usize, const ACT: usize>() -> [u32; 4] {
+    [OBS as u32, ACT as u32, HIDDEN as u32, 1]
+}
+
+/// The checkpoint bytes of `state` under the resolved `config`.
+pub fn encode<const OBS: usize, const ACT: usize>(
+    config: &Config,
+    state: &TrainState<OBS, ACT>,
+) -> Vec<u8> {
+    let mut w = Writer(Vec::new());
+    w.0.extend_from_slice(&MAGIC);
+    w.u32(VERSION);
+    sizes::<OBS, ACT>().iter().for_each(|&s| w.u32(s));
+    let toml = config.to_toml();
+    w.u32(toml.len() as u32);
+    w.0.extend_from_slice(toml.as_bytes());
+    w.u32(state.epoch);
+    w.u64(state.env_steps);
+    state.update_rng.iter().for_each(|&s| w.u32(s));
+    let m = &state.multipliers;
+    w.f32(m.lambda[0]);
+    w.f32(m.sigma);
+    w.f32(m.nu);
+    w.f32(m.moments[0][0]);
+    w.f32(m.moments[0][1]);
+    w.u32(m.steps);
+    let s = &state.obs_stats;
+    w.f64(s.count);
+    s.mean.iter().for_each(|&v| w.f64(v));
+    s.m2.iter().for_each(|&v| w.f64(v));
+    let a = &state.agent;
+    w.network(&a.policy, &a.policy_opt);
+    w.network(&a.reward_critic, &a.reward_opt);
+    w.network(&a.cost_critics[0], &a.cost_opts[0]);
+    let crc = crc32(&w.0);
+    w.u32(crc);
+    w.0
+}
+
+/// Checks magic, version and checksum; returns the stored configuration's TOML text.
+pub fn stored_config(bytes: &[u8]) -> Result<String, CheckpointError> {
+    if bytes.len() < MAGIC.len() + 8 {
+        return Err(CheckpointError::Truncated);
+    }
+    if bytes[..8] != MAGIC {
+        return Err(CheckpointError::BadMagic);
+    }
+    let mut r = Reader { bytes, pos: 8 };
+    let version = r.u32()?;
+    if version != VERSION {
+        return Err(CheckpointError::UnsupportedVersion(version));
+    }
+    let body = bytes.len() - 4;
+    let stored = u32::from_le_bytes(bytes[body..].try_into().expect("4 bytes"));
+    let computed = crc32(&bytes[..body]);
+    if stored != computed {
+        return Err(CheckpointError::Checksum { stored, computed });
+    }
+    let r = &mut Reader {
+        bytes: &bytes[..body],
+        pos: 12 + 16,
+    };
+    let len = r.u32()? as usize;
+    let text = r
+        .bytes
+        .get(r.pos..r.pos + len)
+        .ok_or(CheckpointError::Truncated)?;
+    String::from_utf8(text.to_vec()).map_err(|_| CheckpointError::Malformed("config text"))
+}
+
+/// Decodes a checkpoint for a task of these sizes; `fresh` supplies the Adam hyper-parameters
+/// (from the config) and is overwritten with the stored networks and moments.
+pub fn decode<const OBS: usize, const ACT: usize>(
+    bytes: &[u8],
+    mut fresh: Box<TrainAgent<OBS, ACT>>,
+) -> Result<(String, TrainState<OBS, ACT>), CheckpointError> {
+    let config = stored_config(bytes)?;
+    let body = &bytes[..bytes.len() - 4];
+    let mut r = Reader {
+        bytes: body,
+        pos: 12,
+    };
+    let found = [r.u32()?, r.u32()?, r.u32()?, r.u32()?];
+    if found != sizes::<OBS, ACT>() {
+        return Err(CheckpointError::Sizes {
+            expected: sizes::<OBS, ACT>(),
+            found,
+        });
+    }
+    r.pos += 4 + config.len();
+    let epoch = r.u32()?;
+    let env_steps = r.u64()?;
+    let update_rng = [r.u32()?, r.u32()?, r.u32()?, r.u32()?];
+    let mut multipliers = Multipliers::new(r.f32()?, r.f32()?);
+    multipliers.nu = r.f32()?;
+    multipliers.moments = [[r.f32()?, r.f32()?]];
+    multipliers.steps = r.u32()?;
+    let mut obs_stats = RunningStats::new();
+    obs_stats.count = r.f64()?;
+    for v in obs_stats.mean.iter_mut() {
+        *v = r.f64()?;
+    }
+    for v in obs_stats.m2.iter_mut() {
+        *v = r.f64()?;
+    }
+    let a = &mut *fresh;
+    r.network(&mut a.policy, &mut a.policy_opt)?;
+    r.network(&mut a.reward_critic, &mut a.reward_opt)?;
+    r.network(&mut a.cost_critics[0], &mut a.cost_opts[0])?;
+    if r.pos != body.len() {
+        return Err(CheckpointError::Malformed("trailing bytes"));
+    }
+    Ok((
+        config,
+        TrainState {
+            agent: fresh,
+            multipliers,
+            obs_stats,
+            update_rng,
+            epoch,
+            env_steps,
+        },
+    ))
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, fsync, rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("file");
+    let tmp = dir.join(format!(".{name}.tmp"));
+    {
+        let mut file = File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+    }
+    fs::rename(&tmp, path)?;
+    // Make the rename itself durable.
+    File::open(dir)?.sync_all()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use appo_core::agent::AgentConfig;
+    use appo_core::rng::Rng;
+
+    fn state() -> TrainState<3, 2> {
+        let mut agent = Box::new(Agent::new(&AgentConfig::default(), 5));
+        agent.policy_opt.step = 7;
+        agent.cost_opts[0].v.l2.bias[3] = 0.25;
+        let mut obs_stats = RunningStats::new();
+        obs_stats.push(&[1.0, 2.0, 3.0]);
+        obs_stats.push(&[0.0, -2.0, 5.0]);
+        let mut multipliers = Multipliers::new(0.5, 2.0);
+        multipliers.nu = 0.1;
+        multipliers.moments = [[0.3, 0.4]];
+        multipliers.steps = 9;
+        TrainState {
+            agent,
+            multipliers,
+            obs_stats,
+            update_rng: Rng::new(3).state(),
+            epoch: 4,
+            env_steps: 4000,
+        }
+    }
+
+    fn fresh() -> Box<TrainAgent<3, 2>> {
+        Box::new(Agent::new(&AgentConfig::default(), 99))
+    }
+
+    #[test]
+    fn round_trip_is_exact() {
+        let config = Config::default();
+        let s = state();
+        let bytes = encode(&config, &s);
+        let (text, back) = decode::<3, 2>(&bytes, fresh()).unwrap();
+        assert_eq!(Config::from_toml(&text).unwrap(), config);
+        assert_eq!(back, s);
+    }
+
+    #[test]
+    fn corruption_and_mismatch_are_errors() {
+        let bytes = encode(&Config::default(), &state());
+        let mut bad = bytes.clone();
+        bad[bytes.len() / 2] ^= 1;
+        assert!(matches!(
+            decode::<3, 2>(&bad, fresh()),
+            Err(CheckpointError::Checksum { .. })
+        ));
+        assert_eq!(
+            decode::<3, 2>(&bytes[..20], fresh()),
+            Err(CheckpointError::Checksum {
+                stored: u32::from_le_bytes(bytes[16..20].try_into().unwrap()),
+                computed: crc32(&bytes[..16])
+            })
+        );
+        assert_eq!(
+            decode::<3, 2>(&bytes[..5], fresh()),
+            Err(CheckpointError::Truncated)
+        );
+        let mut magic = bytes.clone();
+        magic[0] = b'X';
+        assert_eq!(
+            decode::<3, 2>(&magic, fresh()),
+            Err(CheckpointError::BadMagic)
+        );
+        let other = Box::new(Agent::<4, HIDDEN, 2, 1>::new(&AgentConfig::default(), 1));
+        assert!(matches!(
+            decode::<4, 2>(&bytes, other),
+            Err(CheckpointError::Sizes { .. })
+        ));
+    }
+}

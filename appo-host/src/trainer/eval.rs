@@ -1,0 +1,165 @@
+//! Deterministic evaluation: the deployed policy's mean action, episodes from fixed seeds, mean
+//! and 95% confidence interval of return and cost.
+//!
+//! Episode `i` starts from `reset(seed + i)`. Episodes run in parallel, each on its own task
+//! instance, and are reported in index order, so the result does not depend on the thread count;
+//! the trainer's final evaluation and `appo eval` of the exported blob run this same function on
+//! the same bits and agree exactly.
+
+use std::path::Path;
+
+use appo_core::blob::{self, Deployed};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::{Error, HIDDEN, TaskRef, io_error, mean_ci95};
+use crate::tasks::Task;
+use crate::tasks::render::render_episode;
+
+/// The deployed policy of this trainer's networks.
+pub type Policy<const OBS: usize, const ACT: usize> = Deployed<OBS, HIDDEN, ACT>;
+
+/// What an evaluation measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    /// Task name.
+    pub task: String,
+    /// Seed of episode 0.
+    pub seed: u64,
+    /// Return of each episode, in episode order.
+    pub returns: Vec<f64>,
+    /// Cost of each episode.
+    pub costs: Vec<f64>,
+    /// Length of each episode.
+    pub lengths: Vec<u32>,
+    /// Mean return.
+    pub return_mean: f64,
+    /// Half-width of the 95% confidence interval of the mean return.
+    pub return_ci95: f64,
+    /// Mean cost.
+    pub cost_mean: f64,
+    /// Half-width of the 95% confidence interval of the mean cost.
+    pub cost_ci95: f64,
+}
+
+impl EvalReport {
+    /// One line for people.
+    pub fn summary(&self) -> String {
+        format!(
+            "{}: {} episodes, return {:.3} ± {:.3}, cost {:.3} ± {:.3} (mean ± 95% CI)",
+            self.task,
+            self.returns.len(),
+            self.return_mean,
+            self.return_ci95,
+            self.cost_mean,
+            self.cost_ci95
+        )
+    }
+}
+
+fn episode<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(
+    env: &mut E,
+    policy: &Policy<OBS, ACT>,
+    seed: u64,
+) -> Result<(f64, f64, u32), String> {
+    let mut obs = env.reset(seed);
+    let max_steps = env.max_episode_steps();
+    let (mut ret, mut cost, mut len) = (0.0f64, 0.0f64, 0u32);
+    loop {
+        let action = policy.act(&obs).map_err(|e| e.to_string())?;
+        let t = env.step(&action).map_err(|e| e.to_string())?;
+        ret += t.reward as f64;
+        cost += t.cost[0] as f64;
+        len += 1;
+        if t.terminated || t.truncated || len >= max_steps {
+            return Ok((ret, cost, len));
+        }
+        obs = t.obs;
+    }
+}
+
+/// Evaluates `policy` on task `E` for `episodes` episodes from `seed`.
+pub fn evaluate<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(
+    policy: &Policy<OBS, ACT>,
+    episodes: u32,
+    seed: u64,
+) -> Result<EvalReport, Error> {
+    let results: Result<Vec<(f64, f64, u32)>, String> = (0..episodes as u64)
+        .into_par_iter()
+        .map_init(E::new, |env, i| episode(env, policy, seed.wrapping_add(i)))
+        .collect();
+    let results = results.map_err(|e| Error::Training(format!("evaluation: {e}")))?;
+    let returns: Vec<f64> = results.iter().map(|r| r.0).collect();
+    let costs: Vec<f64> = results.iter().map(|r| r.1).collect();
+    let (return_mean, return_ci95) = mean_ci95(&returns);
+    let (cost_mean, cost_ci95) = mean_ci95(&costs);
+    Ok(EvalReport {
+        task: E::INFO.name.to_owned(),
+        seed,
+        lengths: results.iter().map(|r| r.2).collect(),
+        returns,
+        costs,
+        return_mean,
+        return_ci95,
+        cost_mean,
+        cost_ci95,
+    })
+}
+
+/// Decodes a blob for task `E`, with an error that says which size disagrees.
+pub fn decode_for<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(
+    bytes: &[u8],
+) -> Result<Policy<OBS, ACT>, Error> {
+    let header = blob::inspect(bytes).map_err(|e| Error::Blob(e.to_string()))?;
+    if header.obs as usize != OBS || header.act as usize != ACT {
+        return Err(Error::Blob(format!(
+            "the blob is for observation size {} and action size {}, task {} has {OBS} and {ACT}",
+            header.obs,
+            header.act,
+            E::INFO.name
+        )));
+    }
+    blob::decode(bytes).map_err(|e| Error::Blob(e.to_string()))
+}
+
+fn eval_blob<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(
+    bytes: &[u8],
+    episodes: u32,
+    seed: u64,
+    svg: Option<&Path>,
+) -> Result<EvalReport, Error> {
+    let policy = decode_for::<E, OBS, ACT>(bytes)?;
+    let report = evaluate::<E, OBS, ACT>(&policy, episodes, seed)?;
+    if let Some(path) = svg {
+        let mut env = E::new();
+        let picture = render_episode(&mut env, seed, |obs| {
+            policy
+                .act(obs)
+                .unwrap_or_else(|_| env_midpoint(&policy.bounds))
+        });
+        std::fs::write(path, picture).map_err(io_error(path))?;
+    }
+    Ok(report)
+}
+
+fn env_midpoint<const ACT: usize>(bounds: &appo_core::env::ActionBounds<ACT>) -> [f32; ACT] {
+    core::array::from_fn(|j| 0.5 * bounds.low[j] + 0.5 * bounds.high[j])
+}
+
+/// `appo eval`: evaluates the blob at `policy` (a file, or a run folder holding `policy.blob`)
+/// on `task`; optionally draws episode 0 as SVG.
+pub fn eval_command(
+    policy: &Path,
+    task: TaskRef,
+    episodes: u32,
+    seed: u64,
+    svg: Option<&Path>,
+) -> Result<EvalReport, Error> {
+    let path = if policy.is_dir() {
+        policy.join(super::train::BLOB_FILE)
+    } else {
+        policy.to_owned()
+    };
+    let bytes = std::fs::read(&path).map_err(io_error(&path))?;
+    crate::dispatch!(task, eval_blob(&bytes, episodes, seed, svg))
+}
