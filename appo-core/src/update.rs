@@ -231,8 +231,60 @@ pub struct UpdateStats<const M: usize> {
     pub multipliers: Multipliers<M>,
 }
 
-/// One full update of `agent` on `samples` (advantages already computed and normalised).
+/// Runs two independent closures, possibly at the same time. Within a minibatch the critics'
+/// steps and the policy's step touch disjoint parameters and read the same samples, so running
+/// them on two threads changes no bit; a host passes `rayon::join`, a device [`Sequential`].
+pub trait Join {
+    /// Runs `a` and `b` and returns both results.
+    fn join<A: Send, B: Send>(
+        &self,
+        a: impl FnOnce() -> A + Send,
+        b: impl FnOnce() -> B + Send,
+    ) -> (A, B);
+}
+
+/// [`Join`] on one thread: `a`, then `b`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Sequential;
+
+impl Join for Sequential {
+    fn join<A: Send, B: Send>(
+        &self,
+        a: impl FnOnce() -> A + Send,
+        b: impl FnOnce() -> B + Send,
+    ) -> (A, B) {
+        (a(), b())
+    }
+}
+
+/// One full update of `agent` on `samples` (advantages already computed and normalised), on one
+/// thread. See [`update_with`].
 pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    agent: &mut Agent<OBS, H, ACT, M>,
+    objective: &mut dyn Objective<M>,
+    samples: &[Sample<OBS, ACT, M>],
+    costs: &CostEstimate<M>,
+    config: &UpdateConfig,
+    rng: &mut Rng,
+    work: &mut Workspace<'_, OBS, H, ACT, M>,
+) -> Result<UpdateStats<M>, UpdateError> {
+    update_with(
+        &Sequential,
+        agent,
+        objective,
+        samples,
+        costs,
+        config,
+        rng,
+        work,
+    )
+}
+
+/// One full update, with each minibatch's critic steps and policy step given to `join`. The
+/// result does not depend on how `join` schedules them.
+#[allow(clippy::too_many_arguments)]
+pub fn update_with<J: Join, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    join: &J,
     agent: &mut Agent<OBS, H, ACT, M>,
     objective: &mut dyn Objective<M>,
     samples: &[Sample<OBS, ACT, M>],
@@ -264,45 +316,89 @@ pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize
             let end = (start + config.minibatch).min(n);
             let batch = start..end;
             start = end;
-            let order = &work.order[batch.clone()];
-            for (chunk, x) in order.chunks(TILE).zip(work.inputs.iter_mut()) {
-                gather(samples, chunk, x);
-            }
-            let (inputs, tile, grad) = (
-                &*work.inputs,
-                &mut *work.critic_tile,
-                &mut *work.critic_grad,
-            );
-            let (loss, ok) = critic_step(
-                &mut agent.reward_critic,
-                &mut agent.reward_opt,
-                samples,
+            let Workspace {
                 order,
                 inputs,
-                |s| s.reward_return,
-                config,
-                tile,
-                grad,
-            );
-            sums.reward_critic += loss;
-            sums.skipped += u32::from(!ok);
-            for i in 0..M {
+                actor_tiles,
+                terms,
+                dlog_prob,
+                critic_tile,
+                policy_grad,
+                critic_grad,
+            } = &mut *work;
+            let order = &order[batch];
+            for (chunk, x) in order.chunks(TILE).zip(inputs.iter_mut()) {
+                gather(samples, chunk, x);
+            }
+            let inputs = &**inputs;
+            let Agent {
+                policy,
+                reward_critic,
+                cost_critics,
+                policy_opt,
+                reward_opt,
+                cost_opts,
+            } = &mut *agent;
+            let objective = &*objective;
+            let critics = || {
+                let mut out = CriticSteps {
+                    reward: 0.0,
+                    cost: [0.0; M],
+                    skipped: 0,
+                };
                 let (loss, ok) = critic_step(
-                    &mut agent.cost_critics[i],
-                    &mut agent.cost_opts[i],
+                    reward_critic,
+                    reward_opt,
                     samples,
                     order,
                     inputs,
-                    |s| s.cost_return[i],
+                    |s| s.reward_return,
                     config,
-                    tile,
-                    grad,
+                    critic_tile,
+                    critic_grad,
                 );
-                sums.cost_critic[i] += loss;
-                sums.skipped += u32::from(!ok);
+                out.reward = loss;
+                out.skipped += u32::from(!ok);
+                for i in 0..M {
+                    let (loss, ok) = critic_step(
+                        &mut cost_critics[i],
+                        &mut cost_opts[i],
+                        samples,
+                        order,
+                        inputs,
+                        |s| s.cost_return[i],
+                        config,
+                        critic_tile,
+                        critic_grad,
+                    );
+                    out.cost[i] = loss;
+                    out.skipped += u32::from(!ok);
+                }
+                out
+            };
+            let actor = || {
+                let mut parts = PolicyParts {
+                    inputs,
+                    actor_tiles,
+                    terms,
+                    dlog_prob,
+                    policy_grad,
+                };
+                let loss = policy_gradient_parts(
+                    policy, objective, samples, order, costs, config, &mut parts,
+                );
+                let ok = finite_step(policy, policy_opt, parts.policy_grad, config.max_grad_norm);
+                for ls in policy.log_std.iter_mut() {
+                    *ls = math::min(math::max(*ls, config.log_std_min), config.log_std_max);
+                }
+                (loss, ok)
+            };
+            let (critic, (loss, ok)) = join.join(critics, actor);
+            sums.reward_critic += critic.reward;
+            for i in 0..M {
+                sums.cost_critic[i] += critic.cost[i];
             }
-            let (loss, ok) = policy_step(agent, objective, samples, batch, costs, config, work);
-            sums.skipped += u32::from(!ok);
+            sums.skipped += critic.skipped + u32::from(!ok);
             sums.policy += loss.loss;
             sums.reward_surrogate += loss.reward_surrogate;
             sums.clip_fraction += loss.clip_fraction;
@@ -513,36 +609,19 @@ fn finite_step<P: Parameters>(
     true
 }
 
-/// One Adam step of the policy on the objective's loss.
-fn policy_step<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
-    agent: &mut Agent<OBS, H, ACT, M>,
-    objective: &dyn Objective<M>,
-    samples: &[Sample<OBS, ACT, M>],
-    batch: core::ops::Range<usize>,
-    costs: &CostEstimate<M>,
-    config: &UpdateConfig,
-    work: &mut Workspace<'_, OBS, H, ACT, M>,
-) -> (PolicyLoss<M>, bool) {
-    let loss = policy_gradient(
-        &agent.policy,
-        objective,
-        samples,
-        batch,
-        costs,
-        config,
-        work,
-    );
-    let grad = &mut *work.policy_grad;
-    let ok = finite_step(
-        &mut agent.policy,
-        &mut agent.policy_opt,
-        grad,
-        config.max_grad_norm,
-    );
-    for ls in agent.policy.log_std.iter_mut() {
-        *ls = math::min(math::max(*ls, config.log_std_min), config.log_std_max);
-    }
-    (loss, ok)
+struct CriticSteps<const M: usize> {
+    reward: f32,
+    cost: [f32; M],
+    skipped: u32,
+}
+
+/// The workspace slices the policy step uses.
+struct PolicyParts<'w, const OBS: usize, const H: usize, const ACT: usize, const M: usize> {
+    inputs: &'w [Tile<OBS>],
+    actor_tiles: &'w mut [MlpCache<H, ACT>],
+    terms: &'w mut [SampleTerms<M>],
+    dlog_prob: &'w mut [f32],
+    policy_grad: &'w mut GaussianPolicy<OBS, H, ACT>,
 }
 
 /// The policy loss of the minibatch `work.order[batch]` (observations already gathered into
@@ -569,7 +648,40 @@ pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const
         policy_grad,
         ..
     } = work;
-    let order = &order[batch];
+    let mut parts = PolicyParts {
+        inputs,
+        actor_tiles,
+        terms,
+        dlog_prob,
+        policy_grad,
+    };
+    policy_gradient_parts(
+        policy,
+        objective,
+        samples,
+        &order[batch],
+        costs,
+        config,
+        &mut parts,
+    )
+}
+
+fn policy_gradient_parts<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    policy: &GaussianPolicy<OBS, H, ACT>,
+    objective: &dyn Objective<M>,
+    samples: &[Sample<OBS, ACT, M>],
+    order: &[u32],
+    costs: &CostEstimate<M>,
+    config: &UpdateConfig,
+    parts: &mut PolicyParts<'_, OBS, H, ACT, M>,
+) -> PolicyLoss<M> {
+    let PolicyParts {
+        inputs,
+        actor_tiles,
+        terms,
+        dlog_prob,
+        policy_grad,
+    } = parts;
     let n = order.len();
     // Forward every tile first: the APPO penalty needs the minibatch means before any gradient.
     for (j, chunk) in order.chunks(TILE).enumerate() {

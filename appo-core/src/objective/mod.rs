@@ -114,8 +114,9 @@ impl<const M: usize> Multipliers<M> {
     }
 }
 
-/// One algorithm's loss and multiplier rules.
-pub trait Objective<const M: usize> {
+/// One algorithm's loss and multiplier rules. `Send + Sync`, so a host may run the update on a
+/// thread pool and compute the policy step on another thread than the critics'.
+pub trait Objective<const M: usize>: Send + Sync {
     /// A short name (`appo`, `ppo`, `pdo`, …).
     fn name(&self) -> &'static str;
 

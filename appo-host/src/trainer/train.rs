@@ -28,7 +28,7 @@ use appo_core::objective::{Appo, Lagrangian, Objective, Ppo, SampleTerms};
 use appo_core::policy::GaussianPolicy;
 use appo_core::rng::Rng;
 use appo_core::rollout::{RolloutBuffer, Sample, normalize_advantages};
-use appo_core::update::{Workspace, tiles_for, update};
+use appo_core::update::{Join, Workspace, tiles_for, update_with};
 use rayon::prelude::*;
 
 use super::checkpoint::{self, TrainAgent, TrainState};
@@ -37,6 +37,19 @@ use super::eval::{EvalReport, Policy, evaluate};
 use super::metrics::{self, Row};
 use super::{Error, HIDDEN, TaskRef, io_error, plot};
 use crate::tasks::Task;
+
+/// `rayon::join` as the core update's [`Join`].
+struct RayonJoin;
+
+impl Join for RayonJoin {
+    fn join<A: Send, B: Send>(
+        &self,
+        a: impl FnOnce() -> A + Send,
+        b: impl FnOnce() -> B + Send,
+    ) -> (A, B) {
+        rayon::join(a, b)
+    }
+}
 
 /// File name of the resolved configuration in a run folder.
 pub const CONFIG_FILE: &str = "config.toml";
@@ -483,16 +496,22 @@ fn run<E: Task<OBS, ACT>, const OBS: usize, const ACT: usize>(
         normalize_advantages(&mut storage);
         let costs = log.cost_estimate([limit], horizon);
         let mut rng = Rng::from_state(state.update_rng);
-        let stats = update(
-            &mut state.agent,
-            &mut *objective,
-            &storage,
-            &costs,
-            &update_config,
-            &mut rng,
-            &mut memory.workspace(),
-        )
-        .map_err(|e| Error::Training(format!("epoch {}: update: {e}", epoch + 1)))?;
+        // Critic and policy steps of each minibatch run on two pool threads when there are two;
+        // the bits do not depend on it (appo_core::update::Join).
+        let stats = pool
+            .install(|| {
+                update_with(
+                    &RayonJoin,
+                    &mut state.agent,
+                    &mut *objective,
+                    &storage,
+                    &costs,
+                    &update_config,
+                    &mut rng,
+                    &mut memory.workspace(),
+                )
+            })
+            .map_err(|e| Error::Training(format!("epoch {}: update: {e}", epoch + 1)))?;
         state.update_rng = rng.state();
         state.multipliers = stats.multipliers;
         state.epoch += 1;
