@@ -961,6 +961,7 @@ mod tests {
         pdo.set_multipliers(m);
         let appo = Appo::<1>::new(AppoConfig {
             sigma_init: 0.3,
+            sigma_max: 1.0,
             lambda_init: 0.2,
             ..Default::default()
         })

@@ -37,20 +37,21 @@
 //! # Multiplier rules (Algorithm 1)
 //! Algorithm 1 writes them inside the minibatch loop; with `J_c(π_old)` fixed during an update
 //! that would repeat the same step once per minibatch, so they run once per update, after the
-//! policy steps. The constraint is then evaluated at the new policy over the whole rollout,
-//! `φ_i = J_ci(π_old) + H·L_ci(θ_new) − b_i` (the method of multipliers evaluates the constraint
-//! at the new iterate), and the same `φ` feeds ν and λ:
+//! policy steps, with the constraint measured at the behaviour policy, `φ_i(π_k) = J_ci(π_k) − b_i`
+//! (eq. 13 writes `φ_ci(π_k)`, and eq. 17 `J_ci(π_θk) − b_i`):
 //!
 //! ```text
-//! ν   = √ Σ_i max{ φ_i, −λ_i/σ }²                                                     (17)
-//! λ_i ← min( max{ λ_i + σ φ_i, 0 }, λ_max )                                           (13)
+//! ν   = √ Σ_i max{ J_ci − b_i, −λ_i/σ }²                                              (17)
+//! λ_i ← min( max{ λ_i + σ (J_ci − b_i), 0 }, λ_max )                                  (13)
 //! σ   ← min(ρ σ, σ_max)   if ν > 1/σ
 //! ```
 //!
-//! ν uses the multipliers and σ in force during the update (λ^k, σ_k). `L_ci(θ_new)` is an
-//! in-sample estimate (the policy was just fitted on this data: biased low) of a pessimistic
-//! surrogate (the max-clip: biased high). A non-finite `φ` (a NaN cost, an overflowing ratio)
-//! leaves λ and σ unchanged.
+//! ν uses the multipliers and σ in force during the update (λ^k, σ_k). We first evaluated `φ` at
+//! the new policy instead (`J_c + H·L_c(θ_new) − b`, the textbook method of multipliers), but that
+//! estimate is in-sample — the policy was just fitted to lower `L_c` on this very data — and `H`
+//! multiplies its bias: on `point-goal` (H = 1000) a surrogate of −0.03 per step outweighed an
+//! excess of +15 per episode and drove λ to 0 while the cost stayed above the limit. A non-finite
+//! `J_c` leaves λ and σ unchanged.
 //!
 //! # Ablations
 //! σ → 0 turns the penalty into the plain Lagrangian term `λ φ` (PDO; [`super::lagrangian`]
@@ -82,16 +83,18 @@ pub struct AppoConfig {
 }
 
 impl Default for AppoConfig {
-    /// For episodic costs of the benchmarks' scale (limits of 3–25 per episode): σ_0 = 0.05
-    /// (λ moves by 0.05 per unit of excess cost; σ starts growing when the violation exceeds 20),
-    /// ρ = 1.1, σ_max = 1 (a threshold of one unit of cost per episode).
+    /// For episodic costs of the benchmarks' scale (limits of 3–25 per episode, early violations
+    /// of up to ~100): σ_0 = 0.01 (λ moves by 0.01 per unit of excess cost and update; σ grows
+    /// only while the violation exceeds 1/σ = 100), ρ = 1.05, σ_max = 0.1 (a threshold of 10).
+    /// A first choice of σ_0 = 0.05, σ_max = 1 drove λ to ~100 on `ball-circle`, whose first
+    /// epochs cost ~100 against a limit of 3 (see the project notes).
     fn default() -> Self {
         Self {
             lambda_init: 0.0,
             lambda_max: 1000.0,
-            sigma_init: 0.05,
-            rho: 1.1,
-            sigma_max: 1.0,
+            sigma_init: 0.01,
+            rho: 1.05,
+            sigma_max: 0.1,
             update_lambda: true,
         }
     }
@@ -245,9 +248,13 @@ impl<const M: usize> Objective<M> for Appo<M> {
         out
     }
 
-    fn after_update(&mut self, costs: &CostEstimate<M>, cost_surrogate: &[f32; M]) {
+    fn after_update(&mut self, costs: &CostEstimate<M>, _cost_surrogate: &[f32; M]) {
         let sigma = self.state.sigma;
-        let phi = costs.constraint(cost_surrogate);
+        // φ_i(π_k) = J_ci(π_k) − b_i, measured on the rollout.
+        let mut phi = [0.0f32; M];
+        for i in 0..M {
+            phi[i] = costs.episode_cost[i] - costs.limit[i];
+        }
         self.state.steps += 1;
         if phi.iter().any(|p| !p.is_finite()) {
             return;
@@ -425,23 +432,23 @@ mod tests {
             limit: [25.0, 25.0],
             horizon: 10.0,
         };
-        // φ = J + H·L_c − b = (30 + 1 − 25, 10 − 2 − 25) = (6, −17)
-        // ν = √(max(6, −2.5)² + max(−17, −2.5)²) = √(36 + 6.25) = 6.5 > 1/σ = 5 → σ = 0.3
-        // λ = (max(0.5 + 0.2·6, 0), max(0.5 − 0.2·17, 0)) = (1.7, 0)
+        // φ = J − b = (5, −15) (the cost surrogates passed in do not enter the rules)
+        // ν = √(max(5, −2.5)² + max(−15, −2.5)²) = √31.25 = 5.590 > 1/σ = 5 → σ = 0.3
+        // λ = (max(0.5 + 0.2·5, 0), max(0.5 − 0.2·15, 0)) = (1.5, 0)
         a.after_update(&costs, &[0.1, -0.2]);
         let m = a.multipliers();
-        assert!((m.lambda[0] - 1.7).abs() < 1e-6 && m.lambda[1] == 0.0);
-        assert!((m.nu - 6.5).abs() < 1e-5);
+        assert!((m.lambda[0] - 1.5).abs() < 1e-6 && m.lambda[1] == 0.0);
+        assert!((m.nu - 5.590_17).abs() < 1e-5);
         assert!((m.sigma - 0.3).abs() < 1e-7);
-        // φ = (5, −15); ν = √(max(5, −5.67)² + max(−15, 0)²) = 5 > 3.33 → σ = min(0.45, 0.4)
-        // λ = (1.7 + 0.3·5, max(0 − 4.5, 0)) = (3.2, 0)
+        // ν = √(max(5, −5)² + max(−15, 0)²) = 5 > 3.33 → σ = min(0.45, 0.4);
+        // λ = (1.5 + 0.3·5, max(0 − 4.5, 0)) = (3.0, 0)
         a.after_update(&costs, &[0.0, 0.0]);
         let m = a.multipliers();
-        assert!((m.lambda[0] - 3.2).abs() < 1e-6 && m.lambda[1] == 0.0);
+        assert!((m.lambda[0] - 3.0).abs() < 1e-6 && m.lambda[1] == 0.0);
         assert!((m.nu - 5.0).abs() < 1e-5);
         assert_eq!(m.sigma, 0.4);
-        // Satisfied: φ = (−5, −15), ν = √(max(−5, −8)² + max(−15, 0)²) = 5 > 2.5: σ stays at its
-        // bound; λ = (max(3.2 − 0.4·5, 0), 0) = (1.2, 0).
+        // Satisfied: φ = (−5, −15), ν = √(max(−5, −7.5)² + max(−15, 0)²) = 5 > 2.5: σ stays at
+        // its bound; λ = (max(3.0 − 0.4·5, 0), 0) = (1.0, 0).
         let safe = CostEstimate {
             episode_cost: [20.0, 10.0],
             limit: [25.0, 25.0],
@@ -449,16 +456,20 @@ mod tests {
         };
         a.after_update(&safe, &[0.0, 0.0]);
         let m = a.multipliers();
-        assert!((m.lambda[0] - 1.2).abs() < 1e-5);
+        assert!((m.lambda[0] - 1.0).abs() < 1e-5);
         assert_eq!(m.sigma, 0.4);
-        // A non-finite constraint changes nothing.
-        a.after_update(&safe, &[f32::NAN, 0.0]);
+        // A non-finite cost changes nothing.
+        let broken = CostEstimate {
+            episode_cost: [f32::NAN, 10.0],
+            ..safe
+        };
+        a.after_update(&broken, &[0.0, 0.0]);
         assert_eq!(a.multipliers().lambda, m.lambda);
         assert_eq!(a.multipliers().sigma, m.sigma);
     }
 
     /// On the benchmarks' scale (H = 1000, b = 25) the defaults grow σ only for a violation above
-    /// 1/σ_0 = 20 per episode, whatever H is.
+    /// 1/σ_0 = 100 per episode, whatever H is.
     #[test]
     fn default_sigma_threshold_is_in_episodic_units() {
         for horizon in [1.0, 1000.0] {
@@ -469,15 +480,15 @@ mod tests {
                 horizon,
             };
             a.after_update(&mild, &[0.0]);
-            assert_eq!(a.multipliers().sigma, 0.05);
-            assert!((a.multipliers().lambda[0] - 0.75).abs() < 1e-6);
+            assert_eq!(a.multipliers().sigma, 0.01);
+            assert!((a.multipliers().lambda[0] - 0.15).abs() < 1e-6);
             let bad = CostEstimate {
-                episode_cost: [60.0],
+                episode_cost: [140.0],
                 limit: [25.0],
                 horizon,
             };
             a.after_update(&bad, &[0.0]);
-            assert!((a.multipliers().sigma - 0.055).abs() < 1e-7);
+            assert!((a.multipliers().sigma - 0.0105).abs() < 1e-7);
         }
     }
 
