@@ -29,6 +29,19 @@ impl AdamConfig {
     }
 }
 
+/// Moments smaller than this are set to zero.
+const TINY: f32 = 1e-30;
+
+/// Flushes a moment below [`TINY`] to zero. A parameter whose gradient stays zero (the weights of
+/// a constant observation feature) decays its moments geometrically through the subnormal range
+/// for thousands of steps, and on x86 every operation on a subnormal costs a microcode assist:
+/// measured, an update 1.56× slower with 20 of 60 features constant. The flush is ordinary code,
+/// so the device computes the same bits; a moment of 1e-30 moves a parameter by < 1e-22.
+#[inline]
+fn flush_tiny(x: f32) -> f32 {
+    if x.abs() < TINY { 0.0 } else { x }
+}
+
 /// Optimiser state for a parameter set of type `P`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Adam<P> {
@@ -71,8 +84,8 @@ impl<P: Parameters> Adam<P> {
         P::zip4(params, grad, &mut self.m, &mut self.v, &mut |p, g, m, v| {
             for i in 0..p.len() {
                 let gi = g[i];
-                m[i] = beta1 * m[i] + (1.0 - beta1) * gi;
-                v[i] = beta2 * v[i] + (1.0 - beta2) * gi * gi;
+                m[i] = flush_tiny(beta1 * m[i] + (1.0 - beta1) * gi);
+                v[i] = flush_tiny(beta2 * v[i] + (1.0 - beta2) * gi * gi);
                 let denom = math::sqrt(v[i]) * inv_bias2_sqrt + eps;
                 p[i] -= step_size * m[i] / denom;
             }
