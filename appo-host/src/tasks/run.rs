@@ -9,9 +9,11 @@
 //! speed over the step, `c = ‖(x', y') − (x, y)‖ / Δt`. The episode terminates when the torso's
 //! height leaves `[0.2, 1.0]` (unhealthy) and is truncated after 1000 steps.
 //!
-//! The cost limit should be half of what unconstrained PPO reaches on this model, as the paper
-//! does (its Ant limit is 103.12 per episode); until that calibration is run, [`COST_LIMIT`] is
-//! the paper's value.
+//! The cost limit is half of what unconstrained PPO reaches on this model, as the paper does (its
+//! Ant limit, 103.12, is in the units of its own model). Calibration, 2026-12-12:
+//! `appo train --task ant-run --algo ppo --seed 0 --steps 1000000` (the CLI's defaults) reached a
+//! mean episode cost of 1548 in its last epoch (deterministic evaluation: 1725), still rising;
+//! half of 1548 gives [`COST_LIMIT`] = 775. A longer PPO run would raise it.
 //!
 //! Observation (27), Gymnasium's layout without contact forces: torso height, torso orientation
 //! quaternion `(w, x, y, z)`, the 8 joint angles, torso linear and angular velocity (world frame),
@@ -36,8 +38,8 @@ pub const CTRL_COST: f32 = 0.5;
 pub const HEALTHY_Z: (f32, f32) = (0.2, 1.0);
 /// Steps per episode.
 pub const EPISODE_STEPS: u32 = 1000;
-/// Cost budget per episode: the paper's Ant limit, pending calibration.
-pub const COST_LIMIT: f32 = 103.12;
+/// Cost budget per episode: half of unconstrained PPO's episode cost (see the module doc).
+pub const COST_LIMIT: f32 = 775.0;
 /// Scale (rad) of the uniform noise added to the initial joint speeds, from the seed.
 const RESET_NOISE: f32 = 0.1;
 /// Speed (m/s) past which the state counts as blown up.
