@@ -186,19 +186,6 @@ pub fn ratio(log_ratio: f32) -> f32 {
     math::exp(log_ratio)
 }
 
-/// Mean of the clipped cost surrogates over `samples`, as [`Objective::after_update`] takes it.
-pub fn cost_surrogates<const M: usize>(samples: &[SampleTerms<M>], clip: f32) -> [f32; M] {
-    let mut sum = [0.0f32; M];
-    for s in samples {
-        let r = ratio(s.log_ratio);
-        for i in 0..M {
-            sum[i] += clipped_max(r, s.cost_advantage[i], clip).0;
-        }
-    }
-    let n = samples.len().max(1) as f32;
-    sum.map(|v| v / n)
-}
-
 #[cfg(test)]
 pub(crate) mod test_support {
     use super::*;
