@@ -788,14 +788,7 @@ mod tests {
     struct Fixture {
         agent: Agent<OBS, H, ACT, 1>,
         samples: Vec<Sample<OBS, ACT, 1>>,
-        order: Vec<u32>,
-        inputs: Vec<Tile<OBS>>,
-        tiles: Vec<MlpCache<H, ACT>>,
-        terms: Vec<SampleTerms<1>>,
-        dlog_prob: Vec<f32>,
-        critic_tile: MlpCache<H, 1>,
-        policy_grad: GaussianPolicy<OBS, H, ACT>,
-        critic_grad: Mlp<OBS, H, 1>,
+        memory: WorkspaceStorage<OBS, H, ACT, 1, N, N, { tiles_for(N) }>,
     }
 
     impl Fixture {
@@ -821,18 +814,10 @@ mod tests {
                 s.reward_return = rng.normal();
                 s.cost_return = [rng.normal()];
             }
-            let tiles = tiles_for(N);
             Self {
                 agent,
                 samples,
-                order: (0..N as u32).collect(),
-                inputs: vec![[[0.0; TILE]; OBS]; tiles],
-                tiles: vec![MlpCache::new(); tiles],
-                terms: vec![SampleTerms::default(); N],
-                dlog_prob: vec![0.0; N],
-                critic_tile: MlpCache::new(),
-                policy_grad: GaussianPolicy::zeroed_like(),
-                critic_grad: Mlp::zeroed(),
+                memory: WorkspaceStorage::new(),
             }
         }
 
@@ -843,19 +828,13 @@ mod tests {
             objective: &dyn Objective<1>,
             costs: &CostEstimate<1>,
         ) -> (PolicyLoss<1>, Vec<f32>) {
-            for (chunk, x) in self.order.chunks(TILE).zip(self.inputs.iter_mut()) {
+            let mut work = self.memory.workspace();
+            for (i, slot) in work.order.iter_mut().enumerate() {
+                *slot = i as u32;
+            }
+            for (chunk, x) in work.order.chunks(TILE).zip(work.inputs.iter_mut()) {
                 gather(&self.samples, chunk, x);
             }
-            let mut work = Workspace {
-                order: &mut self.order,
-                inputs: &mut self.inputs,
-                actor_tiles: &mut self.tiles,
-                terms: &mut self.terms,
-                dlog_prob: &mut self.dlog_prob,
-                critic_tile: &mut self.critic_tile,
-                policy_grad: &mut self.policy_grad,
-                critic_grad: &mut self.critic_grad,
-            };
             let config = UpdateConfig::default();
             let loss = policy_gradient(
                 policy,
@@ -867,7 +846,7 @@ mod tests {
                 &mut work,
             );
             let mut flat = Vec::new();
-            self.policy_grad.visit(&mut |s| flat.extend_from_slice(s));
+            work.policy_grad.visit(&mut |s| flat.extend_from_slice(s));
             (loss, flat)
         }
     }
@@ -1022,15 +1001,19 @@ mod tests {
             &mut storage.workspace(),
         );
         let mut appo = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let (mut order, mut inputs) = (vec![0u32; N], vec![[[0.0; TILE]; OBS]; 1]);
+        let (mut tiles, mut terms) = (vec![MlpCache::new(); 1], vec![SampleTerms::default(); 8]);
+        let (mut dlog_prob, mut critic_tile) = (vec![0.0; 8], MlpCache::new());
+        let (mut policy_grad, mut critic_grad) = (GaussianPolicy::zeroed_like(), Mlp::zeroed());
         let mut work = Workspace {
-            order: &mut g.order,
-            inputs: &mut g.inputs,
-            actor_tiles: &mut g.tiles,
-            terms: &mut g.terms,
-            dlog_prob: &mut g.dlog_prob,
-            critic_tile: &mut g.critic_tile,
-            policy_grad: &mut g.policy_grad,
-            critic_grad: &mut g.critic_grad,
+            order: &mut order,
+            inputs: &mut inputs,
+            actor_tiles: &mut tiles,
+            terms: &mut terms,
+            dlog_prob: &mut dlog_prob,
+            critic_tile: &mut critic_tile,
+            policy_grad: &mut policy_grad,
+            critic_grad: &mut critic_grad,
         };
         let b = update(
             &mut g.agent,
@@ -1060,16 +1043,7 @@ mod tests {
                 ..Default::default()
             };
             let mut rng = Rng::new(1);
-            let mut work = Workspace {
-                order: &mut f.order,
-                inputs: &mut f.inputs,
-                actor_tiles: &mut f.tiles,
-                terms: &mut f.terms,
-                dlog_prob: &mut f.dlog_prob,
-                critic_tile: &mut f.critic_tile,
-                policy_grad: &mut f.policy_grad,
-                critic_grad: &mut f.critic_grad,
-            };
+            let mut work = f.memory.workspace();
             let stats = update(
                 &mut f.agent,
                 &mut appo,
