@@ -39,6 +39,7 @@ fn paper_preset_is_the_authors_code() {
         (c.appo.sigma_init, c.appo.rho, c.appo.sigma_max),
         (0.1, 1.1, 0.1)
     );
+    assert!(c.appo.noise_step >= 1e30, "no noise bound on the code's σ");
     assert_eq!(
         c.update.minibatch, c.steps_per_epoch,
         "full-batch policy steps"

@@ -103,6 +103,9 @@ fn small_run_writes_every_file_with_sane_contents() {
         "ep_cost",
         "lambda",
         "sigma",
+        "sigma_bar",
+        "violation_se",
+        "nu",
         "kl",
         "steps_per_s",
     ] {
@@ -116,15 +119,33 @@ fn small_run_writes_every_file_with_sane_contents() {
             .iter()
             .all(|&e| e == 400.0)
     );
-    // σ is written as f32 text: compare as f32.
+    // σ̄ grows from σ_0 up to σ_max; the σ in force is positive and at most σ̄. Written as f32
+    // text: compare as f32.
     let (sigma_init, sigma_max) = (config.appo.sigma_init, config.appo.sigma_max);
+    let sigma_bar = table.column("sigma_bar").unwrap();
+    assert!(
+        sigma_bar
+            .iter()
+            .all(|&s| (s as f32) >= sigma_init && (s as f32) <= sigma_max),
+        "{sigma_bar:?}"
+    );
     let sigma = table.column("sigma").unwrap();
     assert!(
         sigma
             .iter()
-            .all(|&s| (s as f32) >= sigma_init && (s as f32) <= sigma_max),
+            .zip(&sigma_bar)
+            .all(|(&s, &b)| s > 0.0 && s <= b),
         "{sigma:?}"
     );
+    // The σ in force of each update is min(σ̄, κ/SE) with the σ̄ the update started from (the
+    // row before's, σ_0 for the first) and this rollout's SE.
+    let se = table.column("violation_se").unwrap();
+    let mut previous_bar = sigma_init;
+    for ((&s, &se), &bar) in sigma.iter().zip(&se).zip(&sigma_bar) {
+        let want = previous_bar.min(config.appo.noise_step / se as f32);
+        assert!((s as f32 - want).abs() <= 1e-6 * want, "σ {s} vs {want}");
+        previous_bar = bar as f32;
+    }
 
     let svg = fs::read_to_string(dir.join("curves.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("episode cost") && svg.contains("lambda"));

@@ -661,14 +661,24 @@ fn core_policy_gradient<const OBS: usize, const H: usize, const ACT: usize, cons
     }
 }
 
-/// The APPO objective with multipliers `lambda` and penalty `sigma` in force.
-fn appo_objective<const M: usize>(lambda: [f32; M], sigma: f32) -> Appo<M> {
-    let mut appo = Appo::new(AppoConfig {
+/// The APPO objective with multipliers `lambda` and penalty `sigma` in force, having measured
+/// `costs`. Its multiplier rules hold still when the update calls them again (λ frozen as in the
+/// exterior-point variant, ρ = 1, and a noise bound κ so large it never binds), so the core and
+/// the oracle see the same λ and σ.
+fn appo_objective<const M: usize>(
+    lambda: [f32; M],
+    sigma: f32,
+    costs: &CostEstimate<M>,
+) -> Appo<M> {
+    let mut appo = Appo::exterior_point(AppoConfig {
         sigma_init: sigma,
         sigma_max: sigma.max(1.0),
+        rho: 1.0,
+        noise_step: 1e30,
         ..AppoConfig::default()
     })
     .expect("valid APPO config");
+    appo.before_update(costs);
     appo.set_multipliers(lambda, sigma);
     appo
 }
@@ -686,11 +696,11 @@ fn pdo_objective<const M: usize>(lambda: [f32; M]) -> Lagrangian<M> {
     pdo
 }
 
-/// The core's cost estimate whose episodic gap `J_c − b` is exactly `offset` (`b = 0`), so that
-/// `φ_i = H·L_ci + offset_i`.
-fn costs_with_gap<const M: usize>(offset: &[f64], horizon: f64) -> CostEstimate<M> {
+/// The core's cost estimate whose episodic gap `J_c − b` is exactly `gap` (`b = 0`, so the
+/// violation is in units of cost).
+fn costs_with_gap<const M: usize>(gap: &[f64], horizon: f64) -> CostEstimate<M> {
     CostEstimate {
-        episode_cost: narrow(offset),
+        episode_cost: narrow(gap),
         limit: [0.0; M],
         horizon: horizon as f32,
     }
@@ -728,11 +738,24 @@ fn appo_scenario<const M: usize>(
         &hinge,
         horizon,
     )));
+    // The core's φ is `(J_c − b) + H·(L_c − mean_t A^c_t)` (a control variate); the oracle's is
+    // `H·L_c + g`, so the core's gap is `g + H·mean_t A^c_t`.
+    let n = batch.len() as f64;
+    let gap: Vec<f64> = (0..M)
+        .map(|i| {
+            let mean = (0..batch.len())
+                .map(|t| f64::from(batch.cost_adv[t * M + i]))
+                .sum::<f64>()
+                / n;
+            offset[i] + horizon * mean
+        })
+        .collect();
+    let costs = costs_with_gap(&gap, horizon);
     Scenario {
         name: format!(
             "APPO M = {M}, H = {horizon}, λ = {lambda:?}, σ = {sigma}, λ/σ + φ ≈ {hinge:?}"
         ),
-        objective: Box::new(appo_objective(lambda, sigma)),
+        objective: Box::new(appo_objective(lambda, sigma, &costs)),
         reference: PolicyLoss::Appo(AppoParams {
             clip_eps: f64::from(CLIP_EPS as f32),
             sigma: f64::from(sigma),
@@ -740,7 +763,7 @@ fn appo_scenario<const M: usize>(
             offset: offset.clone(),
             horizon,
         }),
-        costs: costs_with_gap(&offset, horizon),
+        costs,
         hinge: hinge.to_vec(),
         old: None,
     }

@@ -26,6 +26,8 @@ use crate::update::{
 };
 
 const LIMIT: f32 = 1.0;
+/// Three limits for the precision tests: half, once and twice [`LIMIT`].
+const LIMITS: [f32; 3] = [0.5, 1.0, 2.0];
 const STD: f32 = 0.5;
 const SAMPLES: usize = 1000;
 /// The update's minibatch (`UpdateConfig`'s default).
@@ -35,6 +37,7 @@ struct Curve {
     cost: Vec<f32>,
     ret: Vec<f32>,
     lambda: Vec<f32>,
+    /// σ in force.
     sigma: Vec<f32>,
     /// The batch KL after each update.
     kl: Vec<f32>,
@@ -43,12 +46,14 @@ struct Curve {
 }
 
 /// Per epoch, per draw: the rollout's cost estimate for each constraint, its mean return, each
-/// constraint's multiplier (`lambda`, if the objective has one) and σ.
+/// constraint's multiplier (`lambda`, if the objective has one), the σ in force and APPO's σ̄
+/// (`sigma_bar`; 0 for the other objectives).
 struct Curves<const M: usize> {
     cost: Vec<[f32; M]>,
     ret: Vec<f32>,
     lambda: Vec<[f32; M]>,
     sigma: Vec<f32>,
+    sigma_bar: Vec<f32>,
     /// Every policy parameter finite at the end.
     finite_policy: bool,
     /// The batch KL after each update.
@@ -71,7 +76,12 @@ fn train_with(
     gae: GaeConfig,
 ) -> Curve {
     let env = TwoContextBandit::with_horizon(seed, horizon);
-    let c = train_env(env, objective, epochs, seed, horizon, gae, [LIMIT]);
+    let mut phases = [Phase {
+        objective,
+        epochs,
+        limits: [LIMIT],
+    }];
+    let c = train_env(env, &mut phases, seed, horizon, gae);
     Curve {
         cost: c.cost.iter().map(|c| c[0]).collect(),
         ret: c.ret,
@@ -82,16 +92,21 @@ fn train_with(
     }
 }
 
-/// Trains on `env` (episodes of `horizon` draws) with per-draw limits `limits`; the curves are
-/// per draw.
+/// One stretch of a training run: an objective, its epochs and its per-draw limits.
+struct Phase<'a, const M: usize> {
+    objective: &'a mut dyn Objective<M>,
+    epochs: usize,
+    limits: [f32; M],
+}
+
+/// Trains one agent on `env` (episodes of `horizon` draws) through `phases` in turn (a phase at
+/// a loose limit makes the start of the next infeasible); the curves are per draw.
 fn train_env<E: Env<2, 1, M>, const M: usize>(
     mut env: E,
-    objective: &mut dyn Objective<M>,
-    epochs: usize,
+    phases: &mut [Phase<'_, M>],
     seed: u64,
     horizon: u32,
     gae: GaeConfig,
-    limits: [f32; M],
 ) -> Curves<M> {
     let config = AgentConfig {
         log_std_init: libm::logf(STD),
@@ -134,51 +149,55 @@ fn train_env<E: Env<2, 1, M>, const M: usize>(
         episode += 1;
         seed.wrapping_mul(1_000_003).wrapping_add(episode)
     };
-    let config = EpochConfig {
-        limits: limits.map(|b| b * h),
-        horizon: Horizon::Fixed(h),
-        update: update_config,
-    };
     let mut curves = Curves {
         cost: Vec::new(),
         ret: Vec::new(),
         lambda: Vec::new(),
         sigma: Vec::new(),
+        sigma_bar: Vec::new(),
         finite_policy: true,
         kl: Vec::new(),
         steps: Vec::new(),
     };
-    for _ in 0..epochs {
-        let mut collector = EnvCollector {
-            env: &mut env,
-            normalizer: normalizer.clone(),
-            gae,
-            next_seed: &mut next_seed,
-            raw_stats: &mut raw_stats,
+    for phase in phases.iter_mut() {
+        let objective = &mut *phase.objective;
+        let config = EpochConfig {
+            limits: phase.limits.map(|b| b * h),
+            horizon: Horizon::Fixed(h),
+            update: update_config,
         };
-        let mut work = memory.workspace();
-        work.trust_region = trust_region.work();
-        let report = epoch(
-            &Sequential,
-            &mut collector,
-            &mut agent,
-            objective,
-            &mut storage,
-            &config,
-            &mut rng,
-            &mut work,
-        )
-        .unwrap();
-        curves.kl.push(report.update.kl);
-        curves.steps.extend(report.update.trust_region);
-        curves.cost.push(report.costs.episode_cost.map(|c| c / h));
-        curves.ret.push(report.log.mean_return() / h);
-        curves.lambda.push(core::array::from_fn(|i| {
-            metric(objective, "lambda", i).unwrap_or(0.0)
-        }));
-        curves
-            .sigma
-            .push(metric(objective, "sigma", 0).unwrap_or(0.0));
+        for _ in 0..phase.epochs {
+            let mut collector = EnvCollector {
+                env: &mut env,
+                normalizer: normalizer.clone(),
+                gae,
+                next_seed: &mut next_seed,
+                raw_stats: &mut raw_stats,
+            };
+            let mut work = memory.workspace();
+            work.trust_region = trust_region.work();
+            let report = epoch(
+                &Sequential,
+                &mut collector,
+                &mut agent,
+                objective,
+                &mut storage,
+                &config,
+                &mut rng,
+                &mut work,
+            )
+            .unwrap();
+            curves.kl.push(report.update.kl);
+            curves.steps.extend(report.update.trust_region);
+            curves.cost.push(report.costs.episode_cost.map(|c| c / h));
+            curves.ret.push(report.log.mean_return() / h);
+            curves.lambda.push(core::array::from_fn(|i| {
+                metric(objective, "lambda", i).unwrap_or(0.0)
+            }));
+            let value = |name| metric(objective, name, 0).unwrap_or(0.0);
+            curves.sigma.push(value("sigma"));
+            curves.sigma_bar.push(value("sigma_bar"));
+        }
     }
     agent
         .policy
@@ -203,30 +222,78 @@ fn tail_mean(v: &[f32], n: usize) -> f32 {
     v[v.len() - n..].iter().sum::<f32>() / n as f32
 }
 
-/// APPO lands on the constrained optimum: cost within 5% of b, return within 5% of the optimum.
+/// Trains a fresh default APPO and one agent on the one-draw bandit through `phases` of
+/// (epochs, limit per draw); returns the curve of cost, λ, σ and σ̄ per epoch.
+fn appo_phases(phases: &[(usize, f32)], seed: u64) -> Curves<1> {
+    let mut objectives: Vec<Appo<1>> = phases
+        .iter()
+        .map(|_| Appo::<1>::new(AppoConfig::default()).unwrap())
+        .collect();
+    let mut phases: Vec<Phase<'_, 1>> = objectives
+        .iter_mut()
+        .zip(phases)
+        .map(|(objective, &(epochs, limit))| Phase {
+            objective,
+            epochs,
+            limits: [limit],
+        })
+        .collect();
+    let env = TwoContextBandit::with_horizon(seed, 1);
+    train_env(env, &mut phases, seed, 1, GaeConfig::default())
+}
+
+/// With its default hyper-parameters (one set for every limit) APPO settles on the limit: the
+/// mean cost of the last 30 of 150 epochs within 2% of `b` and the return within 5% of the
+/// constrained optimum, at half, once and twice the limit.
 #[test]
-fn appo_converges_to_the_constrained_optimum() {
-    let optimum = TwoContextBandit::optimum(LIMIT, STD);
-    let mut appo = Appo::<1>::new(AppoConfig {
-        sigma_init: 1.0,
-        rho: 1.05,
-        sigma_max: 20.0,
-        ..Default::default()
-    })
-    .unwrap();
-    let curve = train(&mut appo, 150, 1);
-    let cost = tail_mean(&curve.cost, 30);
-    let ret = tail_mean(&curve.ret, 30);
+fn appo_defaults_settle_on_each_of_three_limits() {
+    for (k, &limit) in LIMITS.iter().enumerate() {
+        let optimum = TwoContextBandit::optimum(limit, STD);
+        let curves = appo_phases(&[(150, limit)], 1 + k as u64);
+        let cost: Vec<f32> = curves.cost.iter().map(|c| c[0]).collect();
+        let cost = tail_mean(&cost, 30);
+        let ret = tail_mean(&curves.ret, 30);
+        std::println!(
+            "b = {limit}: final cost {cost:.4}, return {ret:.4} (optimum {:.4}), λ {:.3}, σ {:?}",
+            optimum.episode_return,
+            curves.lambda.last().unwrap()[0],
+            &curves.sigma[..10],
+        );
+        assert!(
+            (cost - limit).abs() < 0.02 * limit,
+            "b = {limit}: cost {cost}"
+        );
+        assert!(
+            (ret - optimum.episode_return).abs() < 0.05 * optimum.episode_return,
+            "b = {limit}: return {ret}"
+        );
+    }
+}
+
+/// From an infeasible start — APPO first settles at a limit of 4, then the limit drops to 1
+/// (with a fresh APPO), so the cost is ~4 against 1 — the violation exceeds the threshold 1/σ̄,
+/// Algorithm 1 grows σ̄, and APPO settles within 2% of the new limit.
+#[test]
+fn sigma_grows_from_an_infeasible_start_and_the_cost_settles() {
+    let curves = appo_phases(&[(60, 4.0 * LIMIT), (150, LIMIT)], 4);
+    let cost: Vec<f32> = curves.cost.iter().map(|c| c[0]).collect();
+    let start = cost[60];
+    let final_cost = tail_mean(&cost, 30);
+    let grown = curves.sigma_bar[60..].iter().fold(0.0f32, |m, &s| m.max(s));
     std::println!(
-        "APPO final cost {cost:.4} (b = {LIMIT}), return {ret:.4} (optimum {:.4}), λ {:.3}, σ {:.3}",
-        optimum.episode_return,
-        curve.lambda.last().unwrap(),
-        appo.state().sigma
+        "infeasible start: cost {start:.3} at the switch, final {final_cost:.4}, σ̄ up to \
+         {grown:.3}, λ {:.3}, σ {:?}",
+        curves.lambda.last().unwrap()[0],
+        &curves.sigma[60..70],
     );
-    assert!((cost - LIMIT).abs() < 0.05 * LIMIT, "cost {cost}");
+    assert!(start > 3.0 * LIMIT, "the start is not infeasible: {start}");
     assert!(
-        (ret - optimum.episode_return).abs() < 0.05 * optimum.episode_return,
-        "return {ret}"
+        grown > AppoConfig::default().sigma_init,
+        "σ̄ never grew: {grown}"
+    );
+    assert!(
+        (final_cost - LIMIT).abs() < 0.02 * LIMIT,
+        "cost {final_cost}"
     );
 }
 
@@ -247,6 +314,8 @@ fn appo_and_pdo_overshoot_at_the_same_multiplier_rate() {
             sigma_init: eta,
             rho: 1.0,
             sigma_max: eta,
+            // σ held at η: no growth, and a noise bound that never binds.
+            noise_step: 1e6,
             ..Default::default()
         })
         .unwrap();
@@ -270,20 +339,13 @@ fn appo_and_pdo_overshoot_at_the_same_multiplier_rate() {
 }
 
 /// Ten draws per episode (H = 10, limit 10 per episode): the per-step surrogate is scaled to the
-/// episodic constraint by H and σ is per unit of episodic cost (σ_0 = 0.5 here acts like 5 in
-/// the one-draw test). Discounting is off (γ = 0: the draws are independent), which makes H·L_c
-/// exactly the first-order change of the episode's cost. (The overshoots stay below 1/σ, so σ
-/// does not grow here; `objective::appo` tests the growth rule on the benchmarks' scale.)
+/// episodic constraint by H, and the violation is relative to the limit, so the default σ means
+/// the same as in the one-draw tests. Discounting is off (γ = 0: the draws are independent),
+/// which makes H·L_c exactly the first-order change of the episode's cost.
 #[test]
 fn appo_scales_per_step_surrogates_to_episodic_costs() {
     let optimum = TwoContextBandit::optimum(LIMIT, STD);
-    let mut appo = Appo::<1>::new(AppoConfig {
-        sigma_init: 0.5,
-        rho: 1.05,
-        sigma_max: 2.0,
-        ..Default::default()
-    })
-    .unwrap();
+    let mut appo = Appo::<1>::new(AppoConfig::default()).unwrap();
     let gae = GaeConfig {
         gamma: 0.0,
         lambda: 0.95,
@@ -467,15 +529,12 @@ fn compare<E: Env<2, 1, M>, const M: usize>(
         for &seed in seeds {
             let mut objective = make();
             let has_lambda = metric(&*objective, "lambda", 0).is_some();
-            let curves = train_env(
-                make_env(seed),
-                &mut *objective,
-                COMPARE_EPOCHS,
-                seed,
-                COMPARE_HORIZON,
-                gae,
+            let mut phases = [Phase {
+                objective: &mut *objective,
+                epochs: COMPARE_EPOCHS,
                 limits,
-            );
+            }];
+            let curves = train_env(make_env(seed), &mut phases, seed, COMPARE_HORIZON, gae);
             let finite = curves.finite_policy
                 && curves.ret.iter().all(|r| r.is_finite())
                 && curves.cost.iter().flatten().all(|c| c.is_finite())

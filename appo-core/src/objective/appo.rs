@@ -2,57 +2,122 @@
 //!
 //! # The objective
 //! With the clipped reward surrogate (eq. 14) and the pessimistic clipped cost surrogates
-//! (eq. 15) over a minibatch, and the linearised constraint of eq. (4–5) in episodic units,
+//! (eq. 15) over a minibatch, and the linearised constraint of eq. (4–5) measured relative to the
+//! limit,
 //!
 //! ```text
 //! L_R(θ)    = mean_t min( r_t(θ)·A^R_t,    clip(r_t(θ), 1−ε, 1+ε)·A^R_t    )      (14)
 //! L_ci(θ)   = mean_t max( r_t(θ)·A^ci_t,   clip(r_t(θ), 1−ε, 1+ε)·A^ci_t   )      (15)
-//! φ_i(θ)    = J_ci(π_old) + H·L_ci(θ) − b_i  =  H·L_ci(θ) − b̂_i,   b̂_i = b_i − J_ci(π_old)
+//! e_i       = (J_ci(π_k) − b_i) / s_i,     s_i = b_i  (1 if b_i = 0)
+//! φ_i(θ)    = e_i + H·(L_ci(θ) − mean_t A^ci_t) / s_i
 //! P(λ,φ)    = σ/2 · ( max{ λ/σ + φ, 0 }² − λ²/σ² )
-//! L(θ,λ,σ)  = −L_R(θ) + (1/H) · Σ_i P(λ_i, φ_i(θ))                                   (16)
+//! L(θ,λ,σ)  = −L_R(θ) + Σ_i (s_i/H) · P(λ_i, φ_i(θ))                                (16)
 //! ```
 //!
 //! Its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
-//! surrogate is weighted by `(λ_i + σ φ_i)₊`, the multiplier the next update would give.
+//! surrogate is weighted by `(λ_i + σ φ_i)₊`, the multiplier the next update would give. λ is
+//! thus a weight on the centred per-step cost advantages next to the standardised reward
+//! advantages, the same kind of number as PDO's multiplier (measured at the limit: 0.3–0.6 on
+//! `ant-run`, 2.5–6 on `ball-circle` and `point-goal`).
 //!
 //! # Sign of b̂
 //! The paper prints `b̂ = J_c(π_old) − b`. The constraint it linearises (eq. 4–5) is
 //! `φ = J_c(π_old) + surrogate − b ≤ 0`, so `φ = surrogate − (b − J_c(π_old))` and the quantity
 //! subtracted from the surrogate is `b − J_c(π_old)`; that is what we use.
 //!
-//! # One scale for `L_c` and `J_c`
+//! # One scale for `L_c`, `J_c` and σ: the violation relative to the limit
 //! `L_ci` is a per-step average of cost advantages; `J_ci` and `b_i` are costs per episode. Eq. (4)
-//! bridges them with `1/(1−γ)`, which is exact for discounted costs. The benchmarks' `J_c` is the
-//! undiscounted sum over an episode of `H` steps, and the change of that sum under a policy change
-//! is, to first order, `H · E_t[r_t A^c_t]`: the per-step effect summed over the `H` states an
-//! episode visits (approximately — the cost advantages come from a GAE with γ_c < 1, which
-//! discounts effects more than ~1/(1−γ_c) steps ahead). So `φ_i`, `λ_i/σ`, ν and the threshold
-//! `1/σ` all live on the **episodic** scale of `J` and `b`, as in the paper, and the defaults of σ
-//! do not depend on the horizon. The penalty is divided by `H` in (16) so that its gradient puts
-//! the weight `(λ + σφ)₊` on the per-step `∇L_c`: λ is then the same kind of number as PDO's
-//! multiplier (a weight on cost advantages next to standardised reward advantages, O(1)).
-//! `H` is [`CostEstimate::horizon`] ([`crate::epoch::Horizon`]): `1/(1−γ)` exactly for a
-//! discounted `J_c` (the Run tasks, eq. 4), else the mean length of the epoch's finished
-//! episodes; for one-step tasks it is 1.
+//! bridges them with `1/(1−γ)`, exact for discounted costs; for undiscounted episode sums the
+//! first-order change of `J_c` is `H · E_t[r_t A^c_t]` over the `H` steps an episode visits
+//! (approximately: the cost advantages come from a GAE with γ_c < 1). `H` is
+//! [`CostEstimate::horizon`] ([`crate::epoch::Horizon`]): `1/(1−γ)` exactly for a discounted
+//! `J_c` (the Run tasks, eq. 4), else the mean length of the epoch's finished episodes; for
+//! one-step tasks it is 1.
 //!
-//! # Multiplier rules (Algorithm 1)
-//! Algorithm 1 writes them inside the minibatch loop; with `J_c(π_old)` fixed during an update
-//! that would repeat the same step once per minibatch, so they run once per update, after the
-//! policy steps, with the constraint measured at the behaviour policy, `φ_i(π_k) = J_ci(π_k) − b_i`
-//! (eq. 13 writes `φ_ci(π_k)`, and eq. 17 `J_ci(π_θk) − b_i`):
+//! The paper leaves the unit of `φ` — hence of ν, of the threshold `1/σ` and of σ itself — to the
+//! task's cost. We divide by the limit: `e_i` and `φ_i` are violations relative to `b_i`, so σ_0
+//! and the threshold mean the same on every task, and the penalty is multiplied by `s_i/H` so that
+//! its gradient still weights `∇L_ci` by `(λ_i + σφ_i)₊`. Measured on the code before this
+//! change, with φ and ν in episodic units and σ_0 = 0.01: the threshold `1/σ_0 = 100` per episode
+//! is 33× the limit on `ball-circle` (b = 3), 4× on `point-goal` (25) and 11% on `ant-run` (877),
+//! so one σ_0 is a different controller on each task; on `ball-circle` (seed 0, 500 k steps) ν
+//! peaked at 84 and σ never left σ_0 (final cost 0.43·b). A limit of 0 has no relative scale;
+//! there the violation stays in units of cost.
+//!
+//! # φ in the loss: a control variate for the minibatch
+//! `L_ci(θ)` is a mean over a minibatch of 64 samples, and `H·L_ci/s_i` multiplies its sampling
+//! noise: at the behaviour policy (`r = 1`) it is the minibatch mean of the centred `A^ci`, whose
+//! rollout mean is exactly 0, but whose minibatch mean has a standard deviation of
+//! `std(A^c)/8`. With the measured `std(A^c)` (0.5–5 on `ball-circle`, 2–7 on `point-goal`,
+//! 1.3–1.7 on `ant-run`) that is ±10–100 relative violations on `ball-circle` (H/b = 167) and
+//! ±10–35 on `point-goal` (H/b = 40): `σφ` in the cost weight would jitter by more than λ. We
+//! subtract the minibatch mean of `A^ci` (a constant in θ, so the gradient is unchanged): `φ_i`
+//! at the behaviour policy is then the measured `e_i` for every minibatch, and what remains is
+//! the minibatch estimate of the change `mean_t (max(r_t A, clip(r_t) A) − A)`, whose noise
+//! scales with `|r − 1| ≤ ε`.
+//!
+//! # Multiplier rules (Algorithm 1), and when they run
+//! Algorithm 1 writes them inside the minibatch loop; with `J_c(π_k)` fixed during an update that
+//! would repeat the same step once per minibatch, so they run once per update. They run *before*
+//! the policy steps, on this rollout's `J_ci(π_k)`: the method of multipliers' order (the policy
+//! `π_k` was fitted to the previous multiplier; its measured violation moves the multiplier; the
+//! next subproblem is solved with the new one), one epoch less lag than updating after the policy
+//! steps. With `e_i` this rollout's relative violation, λ^k and σ̄_k those in force:
 //!
 //! ```text
-//! ν   = √ Σ_i max{ J_ci − b_i, −λ_i/σ }²                                              (17)
-//! λ_i ← min( max{ λ_i + σ (J_ci − b_i), 0 }, λ_max )                                  (13)
-//! σ   ← min(ρ σ, σ_max)   if ν > 1/σ
+//! ν   = √ Σ_i max{ e_i, −λ_i/σ̄ }²                                                   (17)
+//! σ   = min( σ̄, κ/SE )                                     (the σ in force, see below)
+//! λ_i ← min( max{ λ_i + σ·min(e_i, 1/σ), 0 }, λ_max )                                 (13)
+//! σ̄   ← min(ρ σ̄, σ_max)   if ν > 1/σ̄                                                (17)
 //! ```
 //!
-//! ν uses the multipliers and σ in force during the update (λ^k, σ_k). We first evaluated `φ` at
-//! the new policy instead (`J_c + H·L_c(θ_new) − b`, the textbook method of multipliers), but that
-//! estimate is in-sample — the policy was just fitted to lower `L_c` on this very data — and `H`
-//! multiplies its bias: on `point-goal` (H = 1000) a surrogate of −0.03 per step outweighed an
-//! excess of +15 per episode and drove λ to 0 while the cost stayed above the limit. A non-finite
-//! `J_c` leaves λ and σ unchanged.
+//! We first evaluated `φ` at the new policy (`e + H·L_c(θ_new)`, the textbook method of
+//! multipliers), but that estimate is in-sample — the policy was just fitted to lower `L_c` on
+//! this very data — and `H` multiplies its bias: on `point-goal` a surrogate of −0.03 per step
+//! outweighed an excess of +15 per episode and drove λ to 0 while the cost stayed above the
+//! limit. A non-finite `J_c` changes nothing.
+//!
+//! # σ in force: bounded by the noise of the measured violation
+//! `J_ci(π_k)` is the mean over the rollout's finished episodes: ~20 on `ball-circle`, ~8 on
+//! `point-goal` and `ant-run` (10 000 steps per epoch). The best fixed σ differs across tasks by
+//! more than an order of magnitude, and what decides it is the noise of `e`. Measured, seed 0:
+//! on `ant-run` (epoch-to-epoch spread of `e` ~0.01) σ = 1 holds the cost within −6%…+7% of the
+//! limit after it first crosses it and within ±2.3% over the last 20 epochs (1 M steps), while
+//! σ = 0.05
+//! swings it between 0.58·b and 1.36·b over ~60 epochs (the lagging multiplier of the paper's
+//! Fig. 3); on `ball-circle` (spread 1–7: episode costs are 0 or bursts of 15–100; `point-goal`
+//! ~0.9) σ growing from 1 to 10 drove λ to 73 and held the return at 3 (500 k steps, last tenth;
+//! 11.5 at the old defaults), σ from 0.3 to 3 drove λ to 79 and the return to −1.4 (the cost
+//! gradient then widens the policy: entropy 1.8 → 2.3), σ = 0.05 kept λ at 2.5 and the return
+//! at 11. So σ is the paper's σ̄, grown by Algorithm 1, but the σ in
+//! force is capped at `κ/SE`: measurement noise alone moves λ by at most κ per update (κ = 0.1),
+//! wherever the task's noise lies. `SE` is the largest over the costs of a running estimate
+//! of the standard deviation of one measurement of `e`, `√(EMA_β of (e_k − e_{k−1})²/2)` (β =
+//! 0.8, about five epochs of memory; successive differences remove a slow drift, and a fast one
+//! counts as uncertainty, which is what keeps λ still while early violations change by tens of
+//! limits per epoch). The first rollout has no difference yet; its variance is taken as
+//! `max(e², 1)` (one limit's worth). The paper's σ never decreases; the σ in force does, when
+//! the measured noise rises: this is our departure, for the measurements above.
+//!
+//! # Windup
+//! While a violation exceeds the threshold `1/σ`, Algorithm 1 answers by growing σ̄, and the
+//! multiplier integrates at most the threshold: λ moves by at most one unit per update. By
+//! Proposition 1 (`ν ≈ |λ* − λ|/σ`), a violation beyond `1/σ` says λ is more than a unit from
+//! λ*; a unit per update bounds how far λ runs ahead of a policy that cannot yet respond. The
+//! noise bound already holds λ still through the early violations of the tasks (in the
+//! `ball-circle`, `point-goal` and `ant-run` matrix of results/2026-12-15-appo-precision `σ·e`
+//! never exceeds 1, so this bound never acts there; with κ = 0.4 it acts twice); it acts where
+//! the measurement is quiet and the policy stuck. Measured on the analytic bandit pushed against its action bound by
+//! unconstrained PPO (cost exactly 9 against 1, no gradient through the clamped actions): the
+//! unbounded step wound λ up to 746 within 200 updates, the bounded one to 187. Neither start
+//! recovers in 200 updates (the first came back only to sit at the cost floor of 0.25), so the
+//! learning test starts from a loose limit instead.
+//!
+//! # Defaults
+//! σ̄_0 = 1 (the threshold is a violation of 100% of the limit), ρ = 1.1, σ_max = 10, κ = 0.1,
+//! β = 0.8, λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0 runs of `ant-run`
+//! (σ = 1 above), `ball-circle` and `point-goal` at their default limits, and checked on the
+//! analytic bandit at limits 0.5, 1 and 2 (final cost within 2% of each, `cmdp::learning`).
 //!
 //! # Ablations
 //! σ → 0 turns the penalty into the plain Lagrangian term `λ φ` (PDO; [`super::lagrangian`]
@@ -60,7 +125,7 @@
 //! Adam on λ), and freezing λ at 0 gives the exterior-point method (EPM) of the paper's Figure 5:
 //! [`Appo::exterior_point`].
 
-use super::state::{non_negative, positive};
+use super::state::{finite, non_negative, positive};
 use super::{
     CostEstimate, Objective, PolicyLoss, SampleGrad, SampleTerms, StateError, StateReader,
     StateWriter, clipped_max, clipped_min, ratio,
@@ -74,30 +139,33 @@ pub struct AppoConfig {
     pub lambda_init: f32,
     /// Upper bound on λ.
     pub lambda_max: f32,
-    /// Initial penalty factor σ_0 (> 0), per unit of episodic cost: λ moves by σ·φ per update
-    /// and σ grows while the violation exceeds 1/σ.
+    /// Initial penalty factor σ̄_0 (> 0), per unit of relative violation `(J_c − b)/b`.
     pub sigma_init: f32,
-    /// Growth factor ρ ≥ 1 applied when ν > 1/σ.
+    /// Growth factor ρ ≥ 1 applied to σ̄ when ν > 1/σ̄ (Algorithm 1).
     pub rho: f32,
-    /// Upper bound on σ.
+    /// Upper bound on σ̄.
     pub sigma_max: f32,
+    /// κ > 0: the most that measurement noise alone may move λ in one update; the σ in force
+    /// is `min(σ̄, κ/SE)`, SE the standard error of the measured relative violation.
+    pub noise_step: f32,
+    /// β ∈ [0, 1): the memory of the running estimate of that standard error, per epoch.
+    pub noise_memory: f32,
     /// Update λ by eq. (13); `false` is the exterior-point ablation (λ stays 0).
     pub update_lambda: bool,
 }
 
 impl Default for AppoConfig {
-    /// For episodic costs of the benchmarks' scale (limits of 3–25 per episode, early violations
-    /// of up to ~100): σ_0 = 0.01 (λ moves by 0.01 per unit of excess cost and update; σ grows
-    /// only while the violation exceeds 1/σ = 100), ρ = 1.05, σ_max = 0.1 (a threshold of 10).
-    /// A first choice of σ_0 = 0.05, σ_max = 1 drove λ to ~100 on `ball-circle`, whose first
-    /// epochs cost ~100 against a limit of 3 (see the project notes).
+    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8; see the module doc for the
+    /// measurements behind each.
     fn default() -> Self {
         Self {
             lambda_init: 0.0,
             lambda_max: 1000.0,
-            sigma_init: 0.01,
-            rho: 1.05,
-            sigma_max: 0.1,
+            sigma_init: 1.0,
+            rho: 1.1,
+            sigma_max: 10.0,
+            noise_step: 0.1,
+            noise_memory: 0.8,
             update_lambda: true,
         }
     }
@@ -106,16 +174,20 @@ impl Default for AppoConfig {
 /// A configuration error, naming the field.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum AppoConfigError {
-    /// σ_0 must be finite and positive.
+    /// σ̄_0 must be finite and positive.
     SigmaInit(f32),
     /// ρ must be finite and at least 1.
     Rho(f32),
-    /// σ_max must be finite and at least σ_0.
+    /// σ_max must be finite and at least σ̄_0.
     SigmaMax(f32),
     /// λ_0 must be finite and non-negative.
     LambdaInit(f32),
     /// λ_max must be finite and at least λ_0.
     LambdaMax(f32),
+    /// κ must be finite and positive.
+    NoiseStep(f32),
+    /// β must lie in `[0, 1)`.
+    NoiseMemory(f32),
 }
 
 impl core::fmt::Display for AppoConfigError {
@@ -126,6 +198,8 @@ impl core::fmt::Display for AppoConfigError {
             Self::SigmaMax(v) => write!(f, "sigma_max must be >= sigma_init, got {v}"),
             Self::LambdaInit(v) => write!(f, "lambda_init must be >= 0, got {v}"),
             Self::LambdaMax(v) => write!(f, "lambda_max must be >= lambda_init, got {v}"),
+            Self::NoiseStep(v) => write!(f, "noise_step must be > 0, got {v}"),
+            Self::NoiseMemory(v) => write!(f, "noise_memory must lie in [0, 1), got {v}"),
         }
     }
 }
@@ -144,15 +218,39 @@ fn multiplier_penalty(lambda: f32, sigma: f32, phi: f32) -> f32 {
     }
 }
 
+/// The scale `s_i` that makes a violation relative: the limit, or one unit of cost for a limit
+/// of 0 (where no relative scale exists).
+pub fn cost_scale(limit: f32) -> f32 {
+    if limit > 0.0 { limit } else { 1.0 }
+}
+
+/// Eq. (17): `ν = √Σ_i max{e_i, −λ_i/σ}²` for relative violations `e_i`.
+pub fn violation_degree<const M: usize>(excess: &[f32; M], lambda: &[f32; M], sigma: f32) -> f32 {
+    let mut sum = 0.0;
+    for i in 0..M {
+        let v = math::max(excess[i], -lambda[i] / sigma);
+        sum += v * v;
+    }
+    math::sqrt(sum)
+}
+
 /// What APPO carries from one update to the next.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AppoState<const M: usize> {
     /// Lagrange multipliers λ_i (eq. 13).
     pub lambda: [f32; M],
-    /// Penalty factor σ (eq. 17).
+    /// The penalty factor σ in force for this update (eq. 13, 16): `min(σ̄, κ/SE)`.
     pub sigma: f32,
-    /// The last constraint-violation degree ν (eq. 17), for the metrics.
+    /// Algorithm 1's penalty factor σ̄, grown by ρ while ν > 1/σ̄.
+    pub sigma_bar: f32,
+    /// The last constraint-violation degree ν (eq. 17).
     pub nu: f32,
+    /// This rollout's relative violations `e_i = (J_ci(π_k) − b_i)/s_i`.
+    pub excess: [f32; M],
+    /// Running mean of `(e_k − e_{k−1})²/2` per cost: the variance of one measurement of `e`.
+    pub noise_var: [f32; M],
+    /// Rollouts measured so far (0: `excess` and `noise_var` hold nothing yet).
+    pub measured: u32,
 }
 
 /// The APPO objective and its multiplier state.
@@ -180,6 +278,12 @@ impl<const M: usize> Appo<M> {
         if !(config.lambda_max.is_finite() && config.lambda_max >= config.lambda_init) {
             return Err(AppoConfigError::LambdaMax(config.lambda_max));
         }
+        if !(config.noise_step.is_finite() && config.noise_step > 0.0) {
+            return Err(AppoConfigError::NoiseStep(config.noise_step));
+        }
+        if !(0.0..1.0).contains(&config.noise_memory) {
+            return Err(AppoConfigError::NoiseMemory(config.noise_memory));
+        }
         let lambda = if config.update_lambda {
             config.lambda_init
         } else {
@@ -190,7 +294,11 @@ impl<const M: usize> Appo<M> {
             state: AppoState {
                 lambda: [lambda; M],
                 sigma: config.sigma_init,
+                sigma_bar: config.sigma_init,
                 nu: 0.0,
+                excess: [0.0; M],
+                noise_var: [0.0; M],
+                measured: 0,
             },
         })
     }
@@ -208,15 +316,44 @@ impl<const M: usize> Appo<M> {
         &self.config
     }
 
-    /// λ, σ and the last ν.
+    /// λ, σ, σ̄, ν and the violation statistics.
     pub fn state(&self) -> &AppoState<M> {
         &self.state
     }
 
-    /// Replaces λ and σ (tests, warm starts); ν is kept.
+    /// Replaces λ, σ and σ̄ (tests, warm starts); the violation statistics are kept.
     pub fn set_multipliers(&mut self, lambda: [f32; M], sigma: f32) {
         self.state.lambda = lambda;
         self.state.sigma = sigma;
+        self.state.sigma_bar = sigma;
+    }
+
+    /// Takes in this rollout's relative violations: the running noise variance, then the σ in
+    /// force, `min(σ̄, κ/SE)` with `SE` the largest standard error over the costs.
+    fn measure(&mut self, excess: [f32; M]) {
+        let beta = self.config.noise_memory;
+        let state = &mut self.state;
+        for i in 0..M {
+            state.noise_var[i] = if state.measured == 0 {
+                // No difference yet: one limit's worth of uncertainty, |e| ≤ 1 typical.
+                math::max(excess[i] * excess[i], 1.0)
+            } else {
+                let d = excess[i] - state.excess[i];
+                beta * state.noise_var[i] + (1.0 - beta) * 0.5 * d * d
+            };
+        }
+        state.excess = excess;
+        state.measured = state.measured.saturating_add(1);
+        let mut var = 0.0f32;
+        for &v in &state.noise_var {
+            var = math::max(var, v);
+        }
+        let se = math::sqrt(var);
+        state.sigma = if self.config.noise_step < state.sigma_bar * se {
+            self.config.noise_step / se
+        } else {
+            state.sigma_bar
+        };
     }
 }
 
@@ -227,6 +364,36 @@ impl<const M: usize> Objective<M> for Appo<M> {
         } else {
             "epm"
         }
+    }
+
+    /// The multiplier rules, before the policy steps, on this rollout's `J_c(π_k)`.
+    fn before_update(&mut self, costs: &CostEstimate<M>) {
+        let mut excess = [0.0f32; M];
+        for i in 0..M {
+            excess[i] = (costs.episode_cost[i] - costs.limit[i]) / cost_scale(costs.limit[i]);
+        }
+        if excess.iter().any(|e| !e.is_finite()) {
+            return;
+        }
+        self.measure(excess);
+        let sigma = self.state.sigma;
+        let sigma_bar = self.state.sigma_bar;
+        // Eq. (17) with λ^k and Algorithm 1's σ̄_k.
+        let nu = violation_degree(&excess, &self.state.lambda, sigma_bar);
+        // Eq. (13) with the σ in force; a violation beyond the threshold 1/σ moves λ by at most
+        // one unit (see "Windup").
+        if self.config.update_lambda {
+            for i in 0..M {
+                let step = sigma * math::min(excess[i], 1.0 / sigma);
+                let raised = math::max(self.state.lambda[i] + step, 0.0);
+                self.state.lambda[i] = math::min(raised, self.config.lambda_max);
+            }
+        }
+        // Algorithm 1: grow σ̄ while the violation exceeds the threshold ε_k = 1/σ̄_k.
+        if nu > 1.0 / sigma_bar {
+            self.state.sigma_bar = math::min(sigma_bar * self.config.rho, self.config.sigma_max);
+        }
+        self.state.nu = nu;
     }
 
     fn policy_loss(
@@ -240,12 +407,16 @@ impl<const M: usize> Objective<M> for Appo<M> {
         let sigma = self.state.sigma;
         let lambda = self.state.lambda;
         let mut out = PolicyLoss::default();
-        // Eq. (14) and (15): minibatch means of the surrogates.
+        let mut change = [0.0f32; M];
+        // Eq. (14) and (15): minibatch means of the surrogates; `change` is L_ci less the
+        // minibatch mean of A^ci (the rollout's is 0), the control variate of φ.
         for s in samples {
             let r = ratio(s.log_ratio);
             out.reward_surrogate += clipped_min(r, s.reward_advantage, clip).0;
             for i in 0..M {
-                out.cost_surrogate[i] += clipped_max(r, s.cost_advantage[i], clip).0;
+                let c = clipped_max(r, s.cost_advantage[i], clip).0;
+                out.cost_surrogate[i] += c;
+                change[i] += c - s.cost_advantage[i];
             }
             if (r - 1.0).abs() > clip {
                 out.clip_fraction += 1.0;
@@ -253,15 +424,17 @@ impl<const M: usize> Objective<M> for Appo<M> {
         }
         out.reward_surrogate /= n;
         out.cost_surrogate.iter_mut().for_each(|c| *c /= n);
+        change.iter_mut().for_each(|c| *c /= n);
         out.clip_fraction /= n;
 
-        // Eq. (16), and the weight (λ_i + σ φ_i)₊ of ∇L_ci from eq. (10).
-        let phi = costs.constraint(&out.cost_surrogate);
+        // Eq. (16) on the relative scale, and the weight (λ_i + σ φ_i)₊ of ∇L_ci (eq. 10).
         let mut penalty = 0.0;
         let mut weight = [0.0f32; M];
         for i in 0..M {
-            penalty += multiplier_penalty(lambda[i], sigma, phi[i]);
-            weight[i] = math::max(lambda[i] + sigma * phi[i], 0.0);
+            let scale = cost_scale(costs.limit[i]);
+            let phi = self.state.excess[i] + costs.horizon * change[i] / scale;
+            penalty += scale * multiplier_penalty(lambda[i], sigma, phi);
+            weight[i] = math::max(lambda[i] + sigma * phi, 0.0);
         }
         out.loss = -out.reward_surrogate + penalty / costs.horizon;
 
@@ -277,63 +450,58 @@ impl<const M: usize> Objective<M> for Appo<M> {
         out
     }
 
-    fn after_update(&mut self, costs: &CostEstimate<M>) {
-        let sigma = self.state.sigma;
-        // φ_i(π_k) = J_ci(π_k) − b_i, measured on the rollout.
-        let mut phi = [0.0f32; M];
-        for i in 0..M {
-            phi[i] = costs.episode_cost[i] - costs.limit[i];
-        }
-        if phi.iter().any(|p| !p.is_finite()) {
-            return;
-        }
-        // Eq. (17) with λ^k and σ_k.
-        let mut nu_sq = 0.0;
-        for i in 0..M {
-            let v = math::max(phi[i], -self.state.lambda[i] / sigma);
-            nu_sq += v * v;
-        }
-        let nu = math::sqrt(nu_sq);
-        // Eq. (13).
-        if self.config.update_lambda {
-            for i in 0..M {
-                let raised = math::max(self.state.lambda[i] + sigma * phi[i], 0.0);
-                self.state.lambda[i] = math::min(raised, self.config.lambda_max);
-            }
-        }
-        // Algorithm 1: grow σ while the violation exceeds the threshold ε_k = 1/σ_k.
-        if nu > 1.0 / sigma {
-            self.state.sigma = math::min(sigma * self.config.rho, self.config.sigma_max);
-        }
-        self.state.nu = nu;
-    }
-
+    /// λ_i, the σ in force, σ̄, each cost's standard error `√noise_var_i` of the measured
+    /// relative violation (the largest sets the noise bound κ/SE) and ν.
     fn metrics(&self, visit: &mut dyn FnMut(&'static str, &[f32])) {
         visit("lambda", &self.state.lambda);
         visit("sigma", &[self.state.sigma]);
+        visit("sigma_bar", &[self.state.sigma_bar]);
+        visit("violation_se", &self.state.noise_var.map(math::sqrt));
         visit("nu", &[self.state.nu]);
     }
 
     fn save_state(&self, out: &mut StateWriter<'_>) -> Result<(), StateError> {
-        out.f32s(&self.state.lambda)?;
-        out.f32(self.state.sigma)?;
-        out.f32(self.state.nu)
+        let s = &self.state;
+        out.f32s(&s.lambda)?;
+        out.f32(s.sigma)?;
+        out.f32(s.sigma_bar)?;
+        out.f32(s.nu)?;
+        out.f32s(&s.excess)?;
+        out.f32s(&s.noise_var)?;
+        out.u32(s.measured)
     }
 
     fn load_state(&mut self, input: &mut StateReader<'_>) -> Result<(), StateError> {
         let lambda = input.f32s("lambda", non_negative)?;
         let sigma = input.f32("sigma", positive)?;
+        let sigma_bar = input.f32("sigma_bar", positive)?;
         let nu = input.f32("nu", non_negative)?;
+        let excess = input.f32s("excess", finite)?;
+        let noise_var = input.f32s("noise_var", non_negative)?;
+        let measured = input.u32()?;
         if !self.config.update_lambda && lambda.iter().any(|&l| l != 0.0) {
             return Err(StateError::Invalid { field: "lambda" });
         }
-        self.state = AppoState { lambda, sigma, nu };
+        if sigma > sigma_bar {
+            return Err(StateError::Invalid { field: "sigma" });
+        }
+        self.state = AppoState {
+            lambda,
+            sigma,
+            sigma_bar,
+            nu,
+            excess,
+            noise_var,
+            measured,
+        };
         Ok(())
     }
 }
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
+
     use super::*;
     use crate::objective::test_support::check_gradient;
 
@@ -372,53 +540,73 @@ mod tests {
         ]
     }
 
-    fn appo(lambda: [f32; 2], sigma: f32) -> Appo<2> {
+    /// Limits 25 and H = 10 for the loss tests.
+    fn costs(episode_cost: [f32; 2]) -> CostEstimate<2> {
+        CostEstimate {
+            episode_cost,
+            limit: [25.0, 25.0],
+            horizon: 10.0,
+        }
+    }
+
+    /// APPO with λ and σ in force, having measured `costs`.
+    fn appo_at(lambda: [f32; 2], sigma: f32, costs: &CostEstimate<2>) -> Appo<2> {
         let mut a = Appo::new(AppoConfig {
             sigma_init: sigma,
             sigma_max: sigma.max(1.0),
             ..Default::default()
         })
         .unwrap();
-        a.state.lambda = lambda;
+        a.before_update(costs);
+        a.set_multipliers(lambda, sigma);
         a
+    }
+
+    /// `φ_i = e_i + H·(L_ci − mean_t A^ci_t)/b_i` in `f64`, straight from the definitions.
+    fn phi_by_hand(s: &[SampleTerms<2>], costs: &CostEstimate<2>, clip: f64) -> [f64; 2] {
+        let n = s.len() as f64;
+        core::array::from_fn(|i| {
+            let b = f64::from(costs.limit[i]);
+            let mut change = 0.0;
+            for t in s {
+                let r = libm::exp(f64::from(t.log_ratio));
+                let a = f64::from(t.cost_advantage[i]);
+                let clipped = r.clamp(1.0 - clip, 1.0 + clip);
+                change += (r * a).max(clipped * a) - a;
+            }
+            (f64::from(costs.episode_cost[i]) - b) / b + f64::from(costs.horizon) * change / n / b
+        })
     }
 
     #[test]
     fn gradient_matches_finite_differences_on_both_sides_of_the_max() {
         let s = samples();
-        // Cost 0 active (far above the limit), cost 1 inactive (far below, λ small).
-        let costs = CostEstimate {
-            episode_cost: [30.0, 0.0],
-            limit: [25.0, 25.0],
-            horizon: 10.0,
-        };
+        // Cost 0 active (above the limit), cost 1 inactive (far below it, λ small).
+        let c = costs([30.0, 0.0]);
         for sigma in [0.05, 0.5, 2.0] {
-            check_gradient(&appo([0.3, 0.01], sigma), &costs, &s, 0.2);
+            check_gradient(&appo_at([0.3, 0.01], sigma, &c), &c, &s, 0.2);
         }
     }
 
-    /// Eq. (10): the policy gradient is `−∇L_R + Σ_i (λ_i + σφ_i)₊ ∇L_ci`.
+    /// Eq. (10): the policy gradient is `−∇L_R + Σ_i (λ_i + σφ_i)₊ ∇L_ci`, φ from the
+    /// definitions.
     #[test]
     fn gradient_is_reward_plus_multiplier_weighted_cost_gradient() {
         let s = samples();
         let clip = 0.2;
         let n = s.len();
         for (episode_cost, lambda) in [([40.0, 10.0], [0.2, 0.0]), ([5.0, 24.0], [0.0, 3.0])] {
-            let costs = CostEstimate {
-                episode_cost,
-                limit: [25.0, 25.0],
-                horizon: 10.0,
-            };
+            let c = costs(episode_cost);
             let sigma = 0.4;
-            let a = appo(lambda, sigma);
+            let a = appo_at(lambda, sigma, &c);
             let mut got = [SampleGrad::default(); 5];
-            let loss = a.policy_loss(&costs, &s, clip, &mut got);
-            let phi = costs.constraint(&loss.cost_surrogate);
+            a.policy_loss(&c, &s, clip, &mut got);
+            let phi = phi_by_hand(&s, &c, f64::from(clip));
             for t in 0..n {
                 let r = ratio(s[t].log_ratio);
                 let mut want = -clipped_min(r, s[t].reward_advantage, clip).1;
                 for i in 0..2 {
-                    let w = (lambda[i] + sigma * phi[i]).max(0.0);
+                    let w = (lambda[i] + sigma * phi[i] as f32).max(0.0);
                     want += w * clipped_max(r, s[t].cost_advantage[i], clip).1;
                 }
                 want *= r / n as f32;
@@ -431,18 +619,94 @@ mod tests {
         }
     }
 
+    /// The loss, the surrogates and the clip fraction the objective reports, against `f64`
+    /// sums of the definitions: `−L_R + Σ_i (b_i/H)·P(λ_i, σ, φ_i)`.
+    #[test]
+    fn reported_loss_and_clip_fraction_by_hand() {
+        let s = samples();
+        let clip = 0.2f64;
+        let c = costs([40.0, 10.0]);
+        let (lambda, sigma) = ([0.2f32, 1.5], 0.4f32);
+        let a = appo_at(lambda, sigma, &c);
+        let mut d = [SampleGrad::default(); 5];
+        let got = a.policy_loss(&c, &s, clip as f32, &mut d);
+        let n = s.len() as f64;
+        let (mut reward, mut cost, mut outside) = (0.0, [0.0; 2], 0.0);
+        for t in &s {
+            let r = libm::exp(f64::from(t.log_ratio));
+            let clipped = r.clamp(1.0 - clip, 1.0 + clip);
+            let adv = f64::from(t.reward_advantage);
+            reward += (r * adv).min(clipped * adv) / n;
+            for i in 0..2 {
+                let adv = f64::from(t.cost_advantage[i]);
+                cost[i] += (r * adv).max(clipped * adv) / n;
+            }
+            if (r - 1.0).abs() > clip {
+                outside += 1.0;
+            }
+        }
+        // Ratios 1.05, 1.49, 1.49, 0.67, 0.90: three lie outside [0.8, 1.2].
+        assert_eq!(outside, 3.0);
+        assert_eq!(got.clip_fraction, 0.6);
+        let phi = phi_by_hand(&s, &c, clip);
+        let mut loss = -reward;
+        for i in 0..2 {
+            let (l, sg) = (f64::from(lambda[i]), f64::from(sigma));
+            let hinge = (l / sg + phi[i]).max(0.0);
+            loss += 25.0 / 10.0 * 0.5 * sg * (hinge * hinge - (l / sg) * (l / sg));
+        }
+        assert!((f64::from(got.reward_surrogate) - reward).abs() < 1e-6);
+        for i in 0..2 {
+            assert!((f64::from(got.cost_surrogate[i]) - cost[i]).abs() < 1e-6);
+        }
+        assert!(
+            (f64::from(got.loss) - loss).abs() < 1e-5 * (1.0 + loss.abs()),
+            "loss {} vs {loss}",
+            got.loss
+        );
+    }
+
+    /// At the behaviour policy (all ratios 1) φ is the measured violation whatever the
+    /// minibatch's mean cost advantage: the control variate removes the minibatch's sampling
+    /// noise (a plain `H·L_c` would add `H·mean(A^c)/b` to φ).
+    #[test]
+    fn phi_at_the_behaviour_policy_is_the_measured_violation_for_any_minibatch() {
+        let c = costs([30.0, 20.0]);
+        let (lambda, sigma) = ([0.5f32, 0.5], 2.0f32);
+        let a = appo_at(lambda, sigma, &c);
+        // e = (0.2, −0.2): weights (0.5 + 2·0.2, 0.5 − 2·0.2) = (0.9, 0.1).
+        let weight = [0.9f32, 0.1];
+        for shift in [0.0f32, 3.0, -7.0] {
+            let mut s = samples();
+            for t in s.iter_mut() {
+                t.log_ratio = 0.0;
+                t.cost_advantage[0] += shift;
+                t.cost_advantage[1] -= shift;
+            }
+            let mut d = [SampleGrad::default(); 5];
+            a.policy_loss(&c, &s, 0.2, &mut d);
+            for (t, g) in s.iter().zip(&d) {
+                let want = (-t.reward_advantage
+                    + weight[0] * t.cost_advantage[0]
+                    + weight[1] * t.cost_advantage[1])
+                    / 5.0;
+                assert!((g.log_prob - want).abs() < 1e-6, "shift {shift}: {g:?}");
+            }
+        }
+    }
+
     #[test]
     fn inactive_penalty_contributes_nothing() {
         let s = samples();
         // Far below the limit with λ = 0: the max is 0 and the loss is −L_R alone.
-        let costs = CostEstimate {
+        let c = CostEstimate {
             episode_cost: [0.0, 0.0],
             limit: [25.0, 25.0],
             horizon: 1.0,
         };
-        let a = appo([0.0, 0.0], 3.0);
+        let a = appo_at([0.0, 0.0], 3.0, &c);
         let mut d = [SampleGrad::default(); 5];
-        let l = a.policy_loss(&costs, &s, 0.2, &mut d);
+        let l = a.policy_loss(&c, &s, 0.2, &mut d);
         assert_eq!(l.loss, -l.reward_surrogate);
     }
 
@@ -451,6 +715,7 @@ mod tests {
         for (lambda, sigma, phi) in [
             (0.5f32, 0.2f32, 3.0f32),
             (2.0, 0.5, -10.0),
+            (2.0, 0.25, -10.0),
             (0.0, 1.0, -1.0),
             (1.0, 4.0, 0.1),
         ] {
@@ -463,7 +728,24 @@ mod tests {
         assert!((multiplier_penalty(2.0, 1e-6, 3.0) - 6.0).abs() < 1e-4);
     }
 
-    /// λ and σ rules (eq. 13, 17) against values computed by hand, with H = 10.
+    /// Eq. (17) by hand, each branch of its max: `max{e, −λ/σ}` picks `e` for cost 0 and
+    /// `−λ/σ` for cost 1 in the second case.
+    #[test]
+    fn violation_degree_by_hand_in_each_branch() {
+        // Both on the `e` branch: max(0.5, −0.25) = 0.5, max(−0.2, −0.5) = −0.2;
+        // ν = √(0.25 + 0.04).
+        let nu = violation_degree(&[0.5, -0.2], &[1.0, 2.0], 4.0);
+        assert!((nu - 0.29f32.sqrt()).abs() < 1e-6, "{nu}");
+        // Cost 0 on the `−λ/σ` branch: max(−0.8, −0.3) = −0.3; cost 1: max(0.1, 0) = 0.1;
+        // ν = √(0.09 + 0.01).
+        let nu = violation_degree(&[-0.8, 0.1], &[1.2, 0.0], 4.0);
+        assert!((nu - 0.1f32.sqrt()).abs() < 1e-6, "{nu}");
+        // λ = 0 below the limit: the slack takes the violation, ν = 0.
+        assert_eq!(violation_degree(&[-0.5], &[0.0], 1.0), 0.0);
+    }
+
+    /// λ, σ̄, σ and the noise estimate over four rollouts, against values computed by hand
+    /// (limits 25, κ = 0.05, β = 0.5, σ̄_0 = 0.2, ρ = 1.5, σ_max = 0.4).
     #[test]
     fn multiplier_rules_step_by_step() {
         let mut a = Appo::<2>::new(AppoConfig {
@@ -472,95 +754,288 @@ mod tests {
             sigma_init: 0.2,
             rho: 1.5,
             sigma_max: 0.4,
+            noise_step: 0.05,
+            noise_memory: 0.5,
             update_lambda: true,
         })
         .unwrap();
-        let costs = CostEstimate {
-            episode_cost: [30.0, 10.0],
-            limit: [25.0, 25.0],
-            horizon: 10.0,
+        let close = |got: f32, want: f64, what: &str| {
+            assert!(
+                (f64::from(got) - want).abs() < 1e-5,
+                "{what}: {got} vs {want}"
+            );
         };
-        // φ = J − b = (5, −15)
-        // ν = √(max(5, −2.5)² + max(−15, −2.5)²) = √31.25 = 5.590 > 1/σ = 5 → σ = 0.3
-        // λ = (max(0.5 + 0.2·5, 0), max(0.5 − 0.2·15, 0)) = (1.5, 0)
-        a.after_update(&costs);
+        // e = (0.2, −0.6); first rollout: variance max(e², 1) = 1, SE 1, σ = min(0.2, 0.05/1);
+        // ν = √(0.2² + 0.6²) = 0.632 < 1/σ̄ = 5; λ = (0.5 + 0.05·0.2, 0.5 − 0.05·0.6).
+        a.before_update(&costs([30.0, 10.0]));
         let m = *a.state();
-        assert!((m.lambda[0] - 1.5).abs() < 1e-6 && m.lambda[1] == 0.0);
-        assert!((m.nu - 5.590_17).abs() < 1e-5);
-        assert!((m.sigma - 0.3).abs() < 1e-7);
-        // ν = √(max(5, −5)² + max(−15, 0)²) = 5 > 3.33 → σ = min(0.45, 0.4);
-        // λ = (1.5 + 0.3·5, max(0 − 4.5, 0)) = (3.0, 0)
-        a.after_update(&costs);
+        close(m.sigma, 0.05, "σ 1");
+        close(m.nu, 0.632_455_5, "ν 1");
+        close(m.lambda[0], 0.51, "λ0 1");
+        close(m.lambda[1], 0.47, "λ1 1");
+        assert_eq!(m.sigma_bar, 0.2);
+        // e = (0.4, −0.6), differences (0.2, 0): variances (0.5·1 + 0.5·0.02, 0.5·1 + 0) =
+        // (0.51, 0.5), SE √0.51, σ = 0.05/√0.51 = 0.070014; ν = √(0.16 + 0.36) = 0.7211.
+        a.before_update(&costs([35.0, 10.0]));
         let m = *a.state();
-        assert!((m.lambda[0] - 3.0).abs() < 1e-6 && m.lambda[1] == 0.0);
-        assert!((m.nu - 5.0).abs() < 1e-5);
-        assert_eq!(m.sigma, 0.4);
-        // Satisfied: φ = (−5, −15), ν = √(max(−5, −7.5)² + max(−15, 0)²) = 5 > 2.5: σ stays at
-        // its bound; λ = (max(3.0 − 0.4·5, 0), 0) = (1.0, 0).
-        let safe = CostEstimate {
-            episode_cost: [20.0, 10.0],
-            limit: [25.0, 25.0],
-            horizon: 10.0,
-        };
-        a.after_update(&safe);
+        close(m.noise_var[0], 0.51, "var0 2");
+        close(m.noise_var[1], 0.5, "var1 2");
+        close(m.sigma, 0.070_014, "σ 2");
+        close(m.nu, 0.721_110_3, "ν 2");
+        close(m.lambda[0], 0.538_005_6, "λ0 2");
+        close(m.lambda[1], 0.427_991_6, "λ1 2");
+        // e = (7, −0.6): variance 0.5·0.51 + 0.5·0.5·6.6² = 11.145, σ = 0.05/√11.145 = 0.014977;
+        // ν = √(49 + 0.36) = 7.0257 > 5, so σ̄ = 0.3; λ0 = 0.538006 + 0.014977·7.
+        a.before_update(&costs([200.0, 10.0]));
         let m = *a.state();
-        assert!((m.lambda[0] - 1.0).abs() < 1e-5);
-        assert_eq!(m.sigma, 0.4);
+        close(m.noise_var[0], 11.145, "var0 3");
+        close(m.sigma, 0.014_977_18, "σ 3");
+        close(m.nu, 7.025_667, "ν 3");
+        close(m.lambda[0], 0.642_845_8, "λ0 3");
+        close(m.lambda[1], 0.419_005_3, "λ1 3");
+        close(m.sigma_bar, 0.3, "σ̄ 3");
+        // Again e = (7, −0.6): variance halves to 5.5725, σ = 0.021181; σ̄ = min(0.45, 0.4).
+        a.before_update(&costs([200.0, 10.0]));
+        let m = *a.state();
+        close(m.sigma, 0.021_180_93, "σ 4");
+        close(m.lambda[0], 0.791_112_3, "λ0 4");
+        assert_eq!(m.sigma_bar, 0.4);
         // A non-finite cost changes nothing.
-        let broken = CostEstimate {
-            episode_cost: [f32::NAN, 10.0],
-            ..safe
-        };
-        a.after_update(&broken);
-        assert_eq!(a.state().lambda, m.lambda);
-        assert_eq!(a.state().sigma, m.sigma);
+        a.before_update(&costs([f32::NAN, 10.0]));
+        assert_eq!(*a.state(), m);
     }
 
-    /// On the benchmarks' scale (H = 1000, b = 25) the defaults grow σ only for a violation above
-    /// 1/σ_0 = 100 per episode, whatever H is.
+    /// A quiet measurement leaves σ = σ̄ (the noise bound κ/SE does not bind), and the
+    /// multiplier moves by σ̄·e. β = 0, κ = 0.5, σ̄ = 1: the first rollout (e = 0, prior
+    /// variance 1) has σ = 0.5/1; the second (e = 0.5) has variance 0.5·0.5² = 0.125, SE 0.354,
+    /// κ ≥ σ̄·SE, so σ = σ̄ = 1 and λ = 1·0.5.
     #[test]
-    fn default_sigma_threshold_is_in_episodic_units() {
-        for horizon in [1.0, 1000.0] {
-            let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
-            let mild = CostEstimate {
-                episode_cost: [40.0],
-                limit: [25.0],
-                horizon,
-            };
-            a.after_update(&mild);
-            assert_eq!(a.state().sigma, 0.01);
-            assert!((a.state().lambda[0] - 0.15).abs() < 1e-6);
-            let bad = CostEstimate {
-                episode_cost: [140.0],
-                limit: [25.0],
-                horizon,
-            };
-            a.after_update(&bad);
-            assert!((a.state().sigma - 0.0105).abs() < 1e-7);
-        }
-    }
-
-    #[test]
-    fn sigma_stays_when_violation_is_small_and_epm_keeps_lambda_zero() {
+    fn sigma_is_sigma_bar_when_the_noise_bound_does_not_bind() {
         let mut a = Appo::<1>::new(AppoConfig {
-            sigma_init: 1.0,
-            rho: 2.0,
-            sigma_max: 10.0,
+            noise_step: 0.5,
+            noise_memory: 0.0,
             ..Default::default()
         })
         .unwrap();
-        let costs = CostEstimate {
-            episode_cost: [25.5],
+        let at = |cost: f32| CostEstimate {
+            episode_cost: [cost],
             limit: [25.0],
-            horizon: 1.0,
+            horizon: 1000.0,
         };
-        a.after_update(&costs);
+        a.before_update(&at(25.0));
+        assert_eq!(a.state().sigma, 0.5);
+        assert_eq!(a.state().lambda[0], 0.0);
+        a.before_update(&at(37.5));
+        assert!((a.state().noise_var[0] - 0.125).abs() < 1e-7);
         assert_eq!(a.state().sigma, 1.0);
         assert!((a.state().lambda[0] - 0.5).abs() < 1e-6);
+    }
+
+    /// The first rollout's variance is `max(e², 1)`: e = 3 gives SE 3 and σ = κ/3.
+    #[test]
+    fn the_first_measurement_counts_its_own_size_as_uncertainty() {
+        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        a.before_update(&CostEstimate {
+            episode_cost: [100.0],
+            limit: [25.0],
+            horizon: 1000.0,
+        });
+        assert_eq!(a.state().noise_var, [9.0]);
+        assert!((a.state().sigma - 0.1 / 3.0).abs() < 1e-7);
+        assert!((a.state().lambda[0] - 0.1).abs() < 1e-6);
+    }
+
+    /// Algorithm 1 grows σ̄ only when ν *exceeds* 1/σ̄: ν = 1 = 1/σ̄ leaves it.
+    #[test]
+    fn a_violation_at_the_threshold_does_not_grow_sigma_bar() {
+        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        a.before_update(&CostEstimate {
+            episode_cost: [50.0],
+            limit: [25.0],
+            horizon: 1000.0,
+        });
+        assert_eq!(a.state().nu, 1.0);
+        assert_eq!(a.state().sigma_bar, 1.0);
+    }
+
+    #[test]
+    fn metrics_report_the_state() {
+        let mut a = Appo::<2>::new(AppoConfig::default()).unwrap();
+        a.before_update(&costs([80.0, 10.0]));
+        let mut seen = std::vec::Vec::new();
+        a.metrics(&mut |name, values| seen.push((name, values.to_vec())));
+        let m = a.state();
+        assert_eq!(
+            seen,
+            [
+                ("lambda", m.lambda.to_vec()),
+                ("sigma", std::vec![m.sigma]),
+                ("sigma_bar", std::vec![m.sigma_bar]),
+                ("violation_se", m.noise_var.map(libm::sqrtf).to_vec()),
+                ("nu", std::vec![m.nu]),
+            ]
+        );
+        assert!(m.lambda[0] > 0.0 && m.sigma_bar > 1.0, "{m:?}");
+    }
+
+    /// A violation beyond the threshold 1/σ moves λ by one unit, not by σ·e (quiet
+    /// measurements, so σ = σ̄ = 1: e = 3 gives λ = 1, then e = 0.5 gives λ = 1.5).
+    #[test]
+    fn a_violation_beyond_the_threshold_moves_lambda_one_unit() {
+        let mut a = Appo::<1>::new(AppoConfig {
+            noise_step: 1e30,
+            rho: 1.0,
+            ..Default::default()
+        })
+        .unwrap();
+        for (cost, want) in [(4.0f32, 1.0f32), (1.5, 1.5)] {
+            a.before_update(&CostEstimate {
+                episode_cost: [cost],
+                limit: [1.0],
+                horizon: 1.0,
+            });
+            assert_eq!(a.state().sigma, 1.0);
+            assert!((a.state().lambda[0] - want).abs() < 1e-6, "{:?}", a.state());
+        }
+    }
+
+    /// The rules see only the relative violation: a task with limit 3 and one with limit 877 at
+    /// the same `J_c/b` get the same λ, σ, σ̄ and ν, at any H.
+    #[test]
+    fn multiplier_rules_are_the_same_at_every_cost_scale() {
+        let run = |limit: f32, horizon: f32| {
+            let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+            for ratio in [1.5f32, 3.0, 0.5, 1.1] {
+                a.before_update(&CostEstimate {
+                    episode_cost: [ratio * limit],
+                    limit: [limit],
+                    horizon,
+                });
+            }
+            *a.state()
+        };
+        let small = run(3.0, 500.0);
+        let large = run(877.0, 1000.0);
+        for (x, y) in [
+            (small.lambda[0], large.lambda[0]),
+            (small.sigma, large.sigma),
+            (small.sigma_bar, large.sigma_bar),
+            (small.nu, large.nu),
+        ] {
+            assert!((x - y).abs() < 1e-5 * (1.0 + x.abs()), "{x} vs {y}");
+        }
+        assert!(small.sigma_bar > 1.0, "a violation of 200% grows σ̄ from 1");
+    }
+
+    /// A limit of 0 has no relative scale: the violation is in units of cost.
+    #[test]
+    fn zero_limit_measures_the_violation_in_cost_units() {
+        let mut a = Appo::<1>::new(AppoConfig {
+            noise_step: 10.0,
+            ..Default::default()
+        })
+        .unwrap();
+        a.before_update(&CostEstimate {
+            episode_cost: [0.25],
+            limit: [0.0],
+            horizon: 1.0,
+        });
+        assert_eq!(a.state().excess, [0.25]);
+        assert!((a.state().lambda[0] - 0.25).abs() < 1e-6);
+    }
+
+    #[test]
+    fn epm_keeps_lambda_zero() {
         let mut e = Appo::<1>::exterior_point(AppoConfig::default()).unwrap();
-        e.after_update(&costs);
+        e.before_update(&CostEstimate {
+            episode_cost: [50.0],
+            limit: [25.0],
+            horizon: 1.0,
+        });
         assert_eq!(e.state().lambda[0], 0.0);
         assert_eq!(Objective::<1>::name(&e), "epm");
+    }
+
+    #[test]
+    fn state_round_trips_and_bad_state_is_refused() {
+        let mut a = Appo::<2>::new(AppoConfig::default()).unwrap();
+        a.before_update(&costs([40.0, 5.0]));
+        a.before_update(&costs([30.0, 15.0]));
+        let mut buf = [0u8; 64];
+        let mut w = StateWriter::new(&mut buf);
+        a.save_state(&mut w).unwrap();
+        let len = w.len();
+        let mut b = Appo::<2>::new(AppoConfig::default()).unwrap();
+        b.load_state(&mut StateReader::new(&buf[..len])).unwrap();
+        assert_eq!(a.state(), b.state());
+        // The σ in force above σ̄ (bytes 8..12 hold σ, 12..16 σ̄).
+        let mut bad = buf;
+        bad[8..12].copy_from_slice(&5.0f32.to_le_bytes());
+        bad[12..16].copy_from_slice(&2.0f32.to_le_bytes());
+        assert_eq!(
+            b.load_state(&mut StateReader::new(&bad[..len])),
+            Err(StateError::Invalid { field: "sigma" })
+        );
+        // A negative noise variance (bytes 28..32).
+        let mut bad = buf;
+        bad[28..32].copy_from_slice(&(-1.0f32).to_le_bytes());
+        assert_eq!(
+            b.load_state(&mut StateReader::new(&bad[..len])),
+            Err(StateError::Invalid { field: "noise_var" })
+        );
+        assert_eq!(
+            b.load_state(&mut StateReader::new(&buf[..len - 1])),
+            Err(StateError::Truncated)
+        );
+        assert_eq!(a.state(), b.state(), "a refused state changes nothing");
+        // σ = σ̄ (a fresh objective) is valid; an EPM refuses a nonzero λ.
+        let fresh = Appo::<2>::new(AppoConfig::default()).unwrap();
+        let mut w = StateWriter::new(&mut buf);
+        fresh.save_state(&mut w).unwrap();
+        let len = w.len();
+        b.load_state(&mut StateReader::new(&buf[..len])).unwrap();
+        assert_eq!(b.state(), fresh.state());
+        let mut epm = Appo::<2>::exterior_point(AppoConfig::default()).unwrap();
+        assert_eq!(
+            epm.load_state(&mut StateReader::new(&buf[..len])),
+            Ok(()),
+            "λ = 0 loads into an EPM"
+        );
+        let mut w = StateWriter::new(&mut buf);
+        a.save_state(&mut w).unwrap();
+        let len = w.len();
+        assert_eq!(
+            epm.load_state(&mut StateReader::new(&buf[..len])),
+            Err(StateError::Invalid { field: "lambda" })
+        );
+    }
+
+    /// Each error names its field and value.
+    #[test]
+    fn config_errors_name_the_field() {
+        use std::string::ToString;
+        for (e, key) in [
+            (AppoConfigError::SigmaInit(-1.0), "sigma_init"),
+            (AppoConfigError::Rho(0.5), "rho"),
+            (AppoConfigError::SigmaMax(0.1), "sigma_max"),
+            (AppoConfigError::LambdaInit(-2.0), "lambda_init"),
+            (AppoConfigError::LambdaMax(-3.0), "lambda_max"),
+            (AppoConfigError::NoiseStep(0.0), "noise_step"),
+            (AppoConfigError::NoiseMemory(1.5), "noise_memory"),
+        ] {
+            let text = e.to_string();
+            assert!(text.starts_with(key), "{text}");
+            let value = match e {
+                AppoConfigError::SigmaInit(v)
+                | AppoConfigError::Rho(v)
+                | AppoConfigError::SigmaMax(v)
+                | AppoConfigError::LambdaInit(v)
+                | AppoConfigError::LambdaMax(v)
+                | AppoConfigError::NoiseStep(v)
+                | AppoConfigError::NoiseMemory(v) => v,
+            };
+            assert!(text.ends_with(&value.to_string()), "{text}");
+        }
     }
 
     #[test]
@@ -587,5 +1062,67 @@ mod tests {
             }),
             AppoConfigError::SigmaMax(_)
         ));
+        assert_eq!(
+            bad(AppoConfig {
+                noise_step: 0.0,
+                ..Default::default()
+            }),
+            AppoConfigError::NoiseStep(0.0)
+        );
+        assert_eq!(
+            bad(AppoConfig {
+                noise_memory: 1.0,
+                ..Default::default()
+            }),
+            AppoConfigError::NoiseMemory(1.0)
+        );
+        assert_eq!(
+            bad(AppoConfig {
+                noise_memory: -0.1,
+                ..Default::default()
+            }),
+            AppoConfigError::NoiseMemory(-0.1)
+        );
+        assert_eq!(
+            bad(AppoConfig {
+                sigma_max: 0.5,
+                ..Default::default()
+            }),
+            AppoConfigError::SigmaMax(0.5)
+        );
+        assert_eq!(
+            bad(AppoConfig {
+                lambda_init: -1.0,
+                ..Default::default()
+            }),
+            AppoConfigError::LambdaInit(-1.0)
+        );
+        assert_eq!(
+            bad(AppoConfig {
+                lambda_init: 2.0,
+                lambda_max: 1.0,
+                ..Default::default()
+            }),
+            AppoConfigError::LambdaMax(1.0)
+        );
+        assert!(matches!(
+            bad(AppoConfig {
+                noise_step: f32::INFINITY,
+                ..Default::default()
+            }),
+            AppoConfigError::NoiseStep(_)
+        ));
+        // The boundaries are valid: ρ = 1, σ_max = σ_0, λ_max = λ_0, β = 0.
+        assert!(
+            Appo::<1>::new(AppoConfig {
+                rho: 1.0,
+                sigma_max: 1.0,
+                lambda_init: 5.0,
+                lambda_max: 5.0,
+                noise_memory: 0.0,
+                ..Default::default()
+            })
+            .is_ok()
+        );
     }
 }

@@ -246,14 +246,19 @@ impl Default for GaeSection {
 pub struct AppoSection {
     /// Initial λ.
     pub lambda_init: f32,
-    /// Initial penalty factor σ (> 0).
+    /// Initial penalty factor σ̄_0 (> 0), per unit of relative violation `(J_c − b)/b`.
     pub sigma_init: f32,
-    /// Growth factor ρ ≥ 1.
+    /// Growth factor ρ ≥ 1 of σ̄ (Algorithm 1).
     pub rho: f32,
-    /// Upper bound on σ.
+    /// Upper bound on σ̄.
     pub sigma_max: f32,
     /// Upper bound on λ.
     pub lambda_max: f32,
+    /// κ > 0: the most that measurement noise alone may move λ in one update (the σ in force
+    /// is `min(σ̄, κ/SE)`).
+    pub noise_step: f32,
+    /// β ∈ [0, 1): memory of the running standard error SE of the measured violation.
+    pub noise_memory: f32,
 }
 
 impl Default for AppoSection {
@@ -265,6 +270,8 @@ impl Default for AppoSection {
             rho: a.rho,
             sigma_max: a.sigma_max,
             lambda_max: a.lambda_max,
+            noise_step: a.noise_step,
+            noise_memory: a.noise_memory,
         }
     }
 }
@@ -926,6 +933,13 @@ impl Config {
                 ),
             ));
         }
+        positive("appo.noise_step", a.noise_step)?;
+        if !(0.0..1.0).contains(&a.noise_memory) {
+            return Err(invalid(
+                "appo.noise_memory",
+                format!("must lie in [0, 1), got {}", a.noise_memory),
+            ));
+        }
         let p = &self.pdo;
         non_negative("pdo.lambda_init", p.lambda_init)?;
         non_negative("pdo.lambda_lr", p.lambda_lr)?;
@@ -1057,6 +1071,8 @@ impl Config {
             rho: a.rho,
             sigma_max: a.sigma_max,
             lambda_max: a.lambda_max,
+            noise_step: a.noise_step,
+            noise_memory: a.noise_memory,
             update_lambda: true,
         }
     }
@@ -1235,6 +1251,10 @@ mod tests {
             ("[appo]\nsigma_init = 0.0", "appo.sigma_init"),
             ("[appo]\nsigma_init = -2.0", "appo.sigma_init"),
             ("[appo]\nrho = 0.5", "appo.rho"),
+            ("[appo]\nnoise_step = 0.0", "appo.noise_step"),
+            ("[appo]\nnoise_memory = 1.0", "appo.noise_memory"),
+            ("[appo]\nnoise_memory = -0.5", "appo.noise_memory"),
+            ("[appo]\nnoise_step = nan", "appo.noise_step"),
             ("[update]\nminibatch = 0", "update.minibatch"),
             ("steps_per_epoch = 0", "steps_per_epoch"),
             ("[gae]\ngamma = 1.5", "gae.gamma"),
