@@ -425,8 +425,8 @@ fn eval_of_the_exported_blob_reproduces_the_trainers_evaluation() {
 /// cost over the last 10 epochs must end at the limit (within 3% for sampling noise: it sits on
 /// the boundary), the deployed mean-action policy's cost at or below it, and the return within 5%
 /// of the optimum. This can fail: without the constraint the return would keep growing.
-/// σ is per unit of episodic cost and the defaults are set for limits of 3–25 per episode; the
-/// bandit's limit is 1, so σ is set for that scale (as in the core's bandit test).
+/// APPO at its defaults: the violation is relative to the limit, so the defaults need no
+/// rescaling for the bandit's limit of 1.
 #[test]
 fn appo_learns_the_bandit_within_its_limit() {
     let out = scratch("learn");
@@ -444,9 +444,6 @@ fn appo_learns_the_bandit_within_its_limit() {
     config.network.log_std_init = half;
     config.update.log_std_min = half;
     config.update.log_std_max = half;
-    config.appo.sigma_init = 1.0;
-    config.appo.rho = 1.05;
-    config.appo.sigma_max = 20.0;
     let run = train::train(config, &options(&out, 2)).unwrap();
     let table = Table::read(&run.run_dir.join("metrics.csv")).unwrap();
     let tail = |c: &str| {

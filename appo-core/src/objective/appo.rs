@@ -17,8 +17,9 @@
 //! Its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
 //! surrogate is weighted by `(λ_i + σ φ_i)₊`, the multiplier the next update would give. λ is
 //! thus a weight on the centred per-step cost advantages next to the standardised reward
-//! advantages, the same kind of number as PDO's multiplier (measured at the limit: 0.3–0.6 on
-//! `ant-run`, 2.5–6 on `ball-circle` and `point-goal`).
+//! advantages, the same kind of number as PDO's multiplier (measured at the limit: 2.5–6 on
+//! `ball-circle` and `point-goal`, 0.3–0.6 on `ant-run` in its old undiscounted units; see
+//! "Where these measurements come from" below).
 //!
 //! # Sign of b̂
 //! The paper prints `b̂ = J_c(π_old) − b`. The constraint it linearises (eq. 4–5) is
@@ -37,20 +38,21 @@
 //! The paper leaves the unit of `φ` — hence of ν, of the threshold `1/σ` and of σ itself — to the
 //! task's cost. We divide by the limit: `e_i` and `φ_i` are violations relative to `b_i`, so σ_0
 //! and the threshold mean the same on every task, and the penalty is multiplied by `s_i/H` so that
-//! its gradient still weights `∇L_ci` by `(λ_i + σφ_i)₊`. Measured on the code before this
-//! change, with φ and ν in episodic units and σ_0 = 0.01: the threshold `1/σ_0 = 100` per episode
-//! is 33× the limit on `ball-circle` (b = 3), 4× on `point-goal` (25) and 11% on `ant-run` (877),
-//! so one σ_0 is a different controller on each task; on `ball-circle` (seed 0, 500 k steps) ν
-//! peaked at 84 and σ never left σ_0 (final cost 0.43·b). A limit of 0 has no relative scale;
-//! there the violation stays in units of cost.
+//! its gradient still weights `∇L_ci` by `(λ_i + σφ_i)₊`. With φ and ν in episodic units and
+//! the former default σ_0 = 0.01, the threshold `1/σ_0 = 100` per episode is 33× the limit on
+//! `ball-circle` (b = 3), 4× on `point-goal` (25), 97% on `ant-run` (103.12; 11% of its old
+//! undiscounted limit of 877), so one σ_0 is a different controller on each task; measured on
+//! that code on `ball-circle` (seed 0, 500 k steps), ν peaked at 84 and σ never left σ_0 (final
+//! cost 0.43·b). A limit of 0 has no relative scale; there the violation stays in units of cost.
 //!
 //! # φ in the loss: a control variate for the minibatch
 //! `L_ci(θ)` is a mean over a minibatch of 64 samples, and `H·L_ci/s_i` multiplies its sampling
 //! noise: at the behaviour policy (`r = 1`) it is the minibatch mean of the centred `A^ci`, whose
 //! rollout mean is exactly 0, but whose minibatch mean has a standard deviation of
 //! `std(A^c)/8`. With the measured `std(A^c)` (0.5–5 on `ball-circle`, 2–7 on `point-goal`,
-//! 1.3–1.7 on `ant-run`) that is ±10–100 relative violations on `ball-circle` (H/b = 167) and
-//! ±10–35 on `point-goal` (H/b = 40): `σφ` in the cost weight would jitter by more than λ. We
+//! 1.3–1.7 on `ant-run`) that is ±10–100 relative violations on `ball-circle` (H/b = 500/3 =
+//! 167) and ±10–35 on `point-goal` (H/b = 1000/25 = 40): `σφ` in the cost weight would jitter by
+//! more than λ (on `ant-run`, H/b = 100/103.12 ≈ 1, it is ±0.2). We
 //! subtract the minibatch mean of `A^ci` (a constant in θ, so the gradient is unchanged): `φ_i`
 //! at the behaviour policy is then the measured `e_i` for every minibatch, and what remains is
 //! the minibatch estimate of the change `mean_t (max(r_t A, clip(r_t) A) − A)`, whose noise
@@ -81,11 +83,11 @@
 //! `J_ci(π_k)` is the mean over the rollout's finished episodes: ~20 on `ball-circle`, ~8 on
 //! `point-goal` and `ant-run` (10 000 steps per epoch). The best fixed σ differs across tasks by
 //! more than an order of magnitude, and what decides it is the noise of `e`. Measured, seed 0:
-//! on `ant-run` (epoch-to-epoch spread of `e` ~0.01) σ = 1 holds the cost within −6%…+7% of the
-//! limit after it first crosses it and within ±2.3% over the last 20 epochs (1 M steps), while
-//! σ = 0.05
-//! swings it between 0.58·b and 1.36·b over ~60 epochs (the lagging multiplier of the paper's
-//! Fig. 3); on `ball-circle` (spread 1–7: episode costs are 0 or bursts of 15–100; `point-goal`
+//! on `ant-run` (old units; epoch-to-epoch spread of `e` ~0.01) σ = 1 holds the cost within
+//! −6%…+7% of the limit after it first crosses it and within ±2.3% over the last 20 epochs
+//! (1 M steps), while σ = 0.05 swings it between 0.58·b and 1.36·b over ~60 epochs (the lagging
+//! multiplier of the paper's Fig. 3); on `ball-circle` (spread 1–7: episode costs are 0 or
+//! bursts of 15–100; `point-goal`
 //! ~0.9) σ growing from 1 to 10 drove λ to 73 and held the return at 3 (500 k steps, last tenth;
 //! 11.5 at the old defaults), σ from 0.3 to 3 drove λ to 79 and the return to −1.4 (the cost
 //! gradient then widens the policy: entropy 1.8 → 2.3), σ = 0.05 kept λ at 2.5 and the return
@@ -105,10 +107,11 @@
 //! Proposition 1 (`ν ≈ |λ* − λ|/σ`), a violation beyond `1/σ` says λ is more than a unit from
 //! λ*; a unit per update bounds how far λ runs ahead of a policy that cannot yet respond. The
 //! noise bound already holds λ still through the early violations of the tasks (in the
-//! `ball-circle`, `point-goal` and `ant-run` matrix of results/2026-12-15-appo-precision `σ·e`
-//! never exceeds 1, so this bound never acts there; with κ = 0.4 it acts twice); it acts where
-//! the measurement is quiet and the policy stuck. Measured on the analytic bandit pushed against its action bound by
-//! unconstrained PPO (cost exactly 9 against 1, no gradient through the clamped actions): the
+//! `ball-circle`, `point-goal` and `ant-run` matrix of
+//! `results/2026-12-15-appo-precision-attempt/` `σ·e` never exceeds 1, so this bound never acts
+//! there; with κ = 0.4 it acts twice); it acts where the measurement is quiet and the policy
+//! stuck. Measured on the analytic bandit pushed against its action bound by unconstrained PPO
+//! (cost exactly 9 against 1, no gradient through the clamped actions): the
 //! unbounded step wound λ up to 746 within 200 updates, the bounded one to 187. Neither start
 //! recovers in 200 updates (the first came back only to sit at the cost floor of 0.25), so the
 //! learning test starts from a loose limit instead.
@@ -118,6 +121,16 @@
 //! β = 0.8, λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0 runs of `ant-run`
 //! (σ = 1 above), `ball-circle` and `point-goal` at their default limits, and checked on the
 //! analytic bandit at limits 0.5, 1 and 2 (final cost within 2% of each, `cmdp::learning`).
+//!
+//! # Where these measurements come from
+//! The task runs cited here were made on 2026-12-15 (`results/2026-12-15-appo-precision-attempt/`,
+//! its `README.md` and `dev/`), on code whose `ant-run` cost was the undiscounted episode sum of
+//! the speed (limit 877 for 1000-step episodes, `H` = the maximum episode length, 1000); the
+//! present `ant-run` cost is FOCOPS's discounted sum (limit 103.12, `H = 1/(1−γ)` = 100). The
+//! design reads only `e = J_c/b − 1` and `H/b` (about 1 in both units), so it should carry over,
+//! but every `ant-run` figure above is in the old units. `ball-circle` (500 steps) and
+//! `point-goal` (1000 steps) episodes run to their length, so their `H` (then the maximum, now
+//! the mean length) and their figures are unchanged. The bandit figures are this code's.
 //!
 //! # Ablations
 //! σ → 0 turns the penalty into the plain Lagrangian term `λ φ` (PDO; [`super::lagrangian`]
