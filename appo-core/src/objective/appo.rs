@@ -679,6 +679,21 @@ mod tests {
         );
     }
 
+    /// The clip fraction counts ratios strictly outside `[1 − ε, 1 + ε]`: a ratio on the bound
+    /// is inside. With ε set to exactly `r − 1` of the first sample (exact in `f32` for r in
+    /// [1, 2)), that sample is not counted; the others (ratios 1.49, 1.49, 0.67, 0.90 against
+    /// ε ≈ 0.051) are.
+    #[test]
+    fn a_ratio_on_the_clip_bound_is_not_clipped() {
+        let s = samples();
+        let c = costs([40.0, 10.0]);
+        let a = appo_at([0.2, 1.5], 0.4, &c);
+        let clip = ratio(s[0].log_ratio) - 1.0;
+        let mut d = [SampleGrad::default(); 5];
+        let got = a.policy_loss(&c, &s, clip, &mut d);
+        assert_eq!(got.clip_fraction, 0.8);
+    }
+
     /// At the behaviour policy (all ratios 1) φ is the measured violation whatever the
     /// minibatch's mean cost advantage: the control variate removes the minibatch's sampling
     /// noise (a plain `H·L_c` would add `H·mean(A^c)/b` to φ).
@@ -741,8 +756,10 @@ mod tests {
         assert!((multiplier_penalty(2.0, 1e-6, 3.0) - 6.0).abs() < 1e-4);
     }
 
-    /// Eq. (17) by hand, each branch of its max: `max{e, −λ/σ}` picks `e` for cost 0 and
-    /// `−λ/σ` for cost 1 in the second case.
+    /// Eq. (17) by hand in each branch of its max. The first case would fail with the sign of
+    /// `−λ/σ` flipped (cost 1's `max{−0.2, +0.5}` would give ν = √0.5) and with the sum of
+    /// squares turned into a product (ν = √(0.25·0.04) = 0.1); the second takes the `−λ/σ`
+    /// branch (a satisfied constraint whose λ > 0 caps how much slack counts).
     #[test]
     fn violation_degree_by_hand_in_each_branch() {
         // Both on the `e` branch: max(0.5, −0.25) = 0.5, max(−0.2, −0.5) = −0.2;
