@@ -131,6 +131,11 @@
 //! but every `ant-run` figure above is in the old units. `ball-circle` (500 steps) and
 //! `point-goal` (1000 steps) episodes run to their length, so their `H` (then the maximum, now
 //! the mean length) and their figures are unchanged. The bandit figures are this code's.
+//! Re-measured on `ant-run` in the present units (2026-12-20, seed 0, 1 M steps, one run,
+//! `results/2026-12-20-appo-precision-port/`): the cost first reaches the limit at epoch 49 of
+//! 100, then stays within −8%…+8% of it (−6%…+7% over the last 20 epochs; last tenth 1.00·b),
+//! with an epoch-to-epoch spread of `e` of ~0.02, λ between 0.1 and 0.5, σ in force rising from
+//! 0.1 to σ̄ = 1 by epoch 22, and σ̄ never growing.
 //!
 //! # Ablations
 //! σ → 0 turns the penalty into the plain Lagrangian term `λ φ` (PDO; [`super::lagrangian`]
