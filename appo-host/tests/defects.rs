@@ -590,10 +590,13 @@ fn a_checkpoint_with_a_nan_weight_is_refused() {
     let run = train::train(bandit_config(), &options(&out, Some(1))).unwrap();
     let path = run.run_dir.join("checkpoint.bin");
     let mut bytes = fs::read(&path).unwrap();
-    // magic, version, 4 sizes, config length and text, epoch, steps, RNG, multipliers, obs stats
-    // (count, mean [2], m2 [2]), the policy's parameter count: then its first weight.
-    let toml_len = u32::from_le_bytes(bytes[28..32].try_into().unwrap()) as usize;
-    let first = 32 + toml_len + 4 + 8 + 16 + 24 + 8 + 16 + 16 + 4;
+    // magic, version, 4 sizes, config length and text, epoch, steps, RNG, the objective's tag and
+    // state (each a length and its bytes), obs stats (count, mean [2], m2 [2]), the policy's
+    // parameter count: then its first weight.
+    let length = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+    let tag = 32 + length(28) + 4 + 8 + 16;
+    let state = tag + 4 + length(tag);
+    let first = state + 4 + length(state) + 8 + 16 + 16 + 4;
     bytes[first..first + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     let body = bytes.len() - 4;
     let crc = crc32(&bytes[..body]);
