@@ -24,75 +24,24 @@
 //! say) would step blindly across the others. So CPO here is for `M = 1`: [`Cpo::new`] refuses
 //! any other `M` with [`TrustRegionError::Costs`].
 //!
-//! CPO carries no state between updates: no multiplier, nothing to checkpoint.
+//! CPO carries no state between updates: no multiplier, nothing to checkpoint. What it shares
+//! with PCPO is in [`super::single_constraint`]; this file is its step.
 
-use super::{
-    CostEstimate, Objective, PolicyLoss, Ppo, SampleGrad, SampleTerms, StateError, StateReader,
-    StateWriter, StepInputs, StepPlan, TrustRegionObjective,
-};
-use crate::trust_region::{Acceptance, TrustRegionConfig, TrustRegionError, cpo_step};
+use super::single_constraint::{SingleConstraint, StepRule};
+use super::{StepInputs, StepPlan};
+use crate::trust_region::{Acceptance, cpo_step};
 
-/// CPO for one cost.
+/// CPO for one cost: [`SingleConstraint::new`] refuses `M ≠ 1`.
+pub type Cpo<const M: usize> = SingleConstraint<M, CpoStep>;
+
+/// CPO's step: the closed-form solution of the dual, or the infeasible recovery.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Cpo<const M: usize> {
-    trust_region: TrustRegionConfig,
-}
+pub struct CpoStep;
 
-impl<const M: usize> Cpo<M> {
-    /// CPO with validated trust-region settings; `M` must be 1.
-    pub fn new(trust_region: TrustRegionConfig) -> Result<Self, TrustRegionError> {
-        if M != 1 {
-            return Err(TrustRegionError::Costs { m: M });
-        }
-        trust_region.validate()?;
-        Ok(Self { trust_region })
-    }
-}
+impl StepRule for CpoStep {
+    const NAME: &'static str = "cpo";
 
-impl<const M: usize> Objective<M> for Cpo<M> {
-    fn name(&self) -> &'static str {
-        "cpo"
-    }
-
-    /// PPO's surrogates, which at ε = ∞ are `L_R` and `L_c` unclipped.
-    fn policy_loss(
-        &self,
-        costs: &CostEstimate<M>,
-        samples: &[SampleTerms<M>],
-        clip: f32,
-        grads: &mut [SampleGrad],
-    ) -> PolicyLoss<M> {
-        Ppo.policy_loss(costs, samples, clip, grads)
-    }
-
-    /// No multipliers: no metrics.
-    fn metrics(&self, _visit: &mut dyn FnMut(&'static str, &[f32])) {}
-
-    /// No state.
-    fn save_state(&self, _out: &mut StateWriter<'_>) -> Result<(), StateError> {
-        Ok(())
-    }
-
-    fn load_state(&mut self, _input: &mut StateReader<'_>) -> Result<(), StateError> {
-        Ok(())
-    }
-
-    fn trust_region(&self) -> Option<&dyn TrustRegionObjective<M>> {
-        Some(self)
-    }
-}
-
-impl<const M: usize> TrustRegionObjective<M> for Cpo<M> {
-    fn trust_region_config(&self) -> &TrustRegionConfig {
-        &self.trust_region
-    }
-
-    fn constrained_cost(&self) -> Option<usize> {
-        Some(0)
-    }
-
-    fn plan(&self, inputs: &StepInputs) -> StepPlan {
-        let max_kl = self.trust_region.max_kl;
+    fn plan(inputs: &StepInputs, max_kl: f32) -> StepPlan {
         let cpo = cpo_step(
             &inputs.products,
             inputs.constraint,
@@ -104,29 +53,5 @@ impl<const M: usize> TrustRegionObjective<M> for Cpo<M> {
             acceptance: Acceptance::cpo(cpo.case, inputs.constraint, max_kl),
             cpo_case: Some(cpo.case),
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn only_one_cost_and_valid_settings() {
-        assert!(Cpo::<1>::new(TrustRegionConfig::cpo(2)).is_ok());
-        assert_eq!(
-            Cpo::<2>::new(TrustRegionConfig::cpo(2)),
-            Err(TrustRegionError::Costs { m: 2 })
-        );
-        assert_eq!(
-            Cpo::<0>::new(TrustRegionConfig::cpo(2)),
-            Err(TrustRegionError::Costs { m: 0 })
-        );
-        let mut bad = TrustRegionConfig::cpo(2);
-        bad.max_kl = -1.0;
-        assert_eq!(
-            Cpo::<1>::new(bad),
-            Err(TrustRegionError::Config { field: "max_kl" })
-        );
     }
 }

@@ -11,7 +11,8 @@
 //!
 //! The algorithms: [`appo`] (the paper's), [`lagrangian`] (PDO), [`ppo`] (unconstrained), and the
 //! paper's first-order baselines [`pid`] (CPPO-PID), [`focops`] (FOCOPS), [`ipo`] (IPO) and
-//! [`p3o`] (P3O), and the trust-region ones [`trpo_lagrangian`], [`cpo`] and [`pcpo`].
+//! [`p3o`] (P3O), and the trust-region ones [`trpo_lagrangian`], [`cpo`] and [`pcpo`] (which
+//! share [`single_constraint`]).
 //!
 //! The policy takes its step in one of two ways. *Proximal* objectives (APPO, PDO, PPO, EPM)
 //! have their minibatch loss minimised by Adam inside the critics' minibatch loop. *Trust-region*
@@ -29,6 +30,7 @@ pub mod p3o;
 pub mod pcpo;
 pub mod pid;
 pub mod ppo;
+pub mod single_constraint;
 pub mod state;
 pub mod trpo_lagrangian;
 

@@ -16,92 +16,27 @@
 //!
 //! As for CPO, the projection is onto one half-space: [`Pcpo::new`] refuses `M ≠ 1` (projecting
 //! onto the intersection of several is a QP PCPO does not specify). No state between updates.
+//! What it shares with CPO is in [`super::single_constraint`]; this file is its step.
 
-use super::{
-    CostEstimate, Objective, PolicyLoss, Ppo, SampleGrad, SampleTerms, StateError, StateReader,
-    StateWriter, StepInputs, StepPlan, TrustRegionObjective,
-};
-use crate::trust_region::{Acceptance, TrustRegionConfig, TrustRegionError, pcpo_step};
+use super::single_constraint::{SingleConstraint, StepRule};
+use super::{StepInputs, StepPlan};
+use crate::trust_region::{Acceptance, pcpo_step};
 
-/// PCPO for one cost.
+/// PCPO for one cost: [`SingleConstraint::new`] refuses `M ≠ 1`.
+pub type Pcpo<const M: usize> = SingleConstraint<M, PcpoStep>;
+
+/// PCPO's step: TRPO's reward step projected onto the linearised constraint.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Pcpo<const M: usize> {
-    trust_region: TrustRegionConfig,
-}
+pub struct PcpoStep;
 
-impl<const M: usize> Pcpo<M> {
-    /// PCPO with validated trust-region settings; `M` must be 1.
-    pub fn new(trust_region: TrustRegionConfig) -> Result<Self, TrustRegionError> {
-        if M != 1 {
-            return Err(TrustRegionError::Costs { m: M });
-        }
-        trust_region.validate()?;
-        Ok(Self { trust_region })
-    }
-}
+impl StepRule for PcpoStep {
+    const NAME: &'static str = "pcpo";
 
-impl<const M: usize> Objective<M> for Pcpo<M> {
-    fn name(&self) -> &'static str {
-        "pcpo"
-    }
-
-    /// PPO's surrogates, which at ε = ∞ are `L_R` and `L_c` unclipped.
-    fn policy_loss(
-        &self,
-        costs: &CostEstimate<M>,
-        samples: &[SampleTerms<M>],
-        clip: f32,
-        grads: &mut [SampleGrad],
-    ) -> PolicyLoss<M> {
-        Ppo.policy_loss(costs, samples, clip, grads)
-    }
-
-    /// No multipliers: no metrics.
-    fn metrics(&self, _visit: &mut dyn FnMut(&'static str, &[f32])) {}
-
-    /// No state.
-    fn save_state(&self, _out: &mut StateWriter<'_>) -> Result<(), StateError> {
-        Ok(())
-    }
-
-    fn load_state(&mut self, _input: &mut StateReader<'_>) -> Result<(), StateError> {
-        Ok(())
-    }
-
-    fn trust_region(&self) -> Option<&dyn TrustRegionObjective<M>> {
-        Some(self)
-    }
-}
-
-impl<const M: usize> TrustRegionObjective<M> for Pcpo<M> {
-    fn trust_region_config(&self) -> &TrustRegionConfig {
-        &self.trust_region
-    }
-
-    fn constrained_cost(&self) -> Option<usize> {
-        Some(0)
-    }
-
-    fn plan(&self, inputs: &StepInputs) -> StepPlan {
-        let max_kl = self.trust_region.max_kl;
+    fn plan(inputs: &StepInputs, max_kl: f32) -> StepPlan {
         StepPlan {
             coefficients: pcpo_step(&inputs.products, inputs.constraint, max_kl),
             acceptance: Acceptance::pcpo(inputs.constraint, max_kl),
             cpo_case: None,
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn only_one_cost() {
-        assert!(Pcpo::<1>::new(TrustRegionConfig::pcpo(2)).is_ok());
-        assert_eq!(
-            Pcpo::<3>::new(TrustRegionConfig::pcpo(2)),
-            Err(TrustRegionError::Costs { m: 3 })
-        );
     }
 }
