@@ -4,22 +4,16 @@
 //! checkpoint).
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use appo_host::trainer::config::{Algo, Config};
 use appo_host::trainer::train::{self, Output, TrainOptions};
 
-const BASELINES: [Algo; 4] = [Algo::CppoPid, Algo::Focops, Algo::Ipo, Algo::P3o];
+mod common;
+use common::scratch;
 
-/// A fresh, empty folder under the system temp dir.
-fn scratch(name: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("appo-baselines-test-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
+const BASELINES: [Algo; 4] = [Algo::CppoPid, Algo::Focops, Algo::Ipo, Algo::P3o];
 
 fn options(out: &Path, stop_after: Option<u32>) -> TrainOptions {
     TrainOptions {

@@ -15,18 +15,13 @@ use appo_host::trainer::compare::{self, Run};
 use appo_host::trainer::config::Config;
 use appo_host::trainer::eval::eval_command;
 use appo_host::trainer::export::export_command;
-use appo_host::trainer::metrics::{self, TIMING_COLUMNS};
+use appo_host::trainer::metrics;
 use appo_host::trainer::plot::{self, Panel, Series};
 use appo_host::trainer::train::{self, Output, RunSummary, TrainOptions};
 use appo_host::trainer::{Error, TaskRef};
 
-/// A fresh, empty folder under the system temp dir.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("appo-defects-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::{appo, scratch, stderr, untimed_rows};
 
 fn options(out: &Path, stop_after: Option<u32>) -> TrainOptions {
     TrainOptions {
@@ -54,34 +49,6 @@ fn bandit_config() -> Config {
 
 fn resume(dir: &Path, stop_after: Option<u32>) -> Result<RunSummary, Error> {
     train::resume(dir, |_| Ok(()), &options(dir.parent().unwrap(), stop_after))
-}
-
-/// The metrics rows without the wall-clock columns.
-fn untimed_rows(dir: &Path) -> Vec<Vec<String>> {
-    let text = fs::read_to_string(dir.join(metrics::FILE_NAME)).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<bool> = header.iter().map(|c| !TIMING_COLUMNS.contains(c)).collect();
-    lines
-        .map(|l| {
-            l.split(',')
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(v, _)| v.to_owned())
-                .collect()
-        })
-        .collect()
-}
-
-fn appo(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_appo"))
-        .args(args)
-        .output()
-        .expect("the appo binary runs")
-}
-
-fn stderr(out: &std::process::Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 /// A long bandit run of the binary in `out`, killed when dropped.

@@ -7,8 +7,10 @@ use std::path::{Path, PathBuf};
 
 use appo_host::sweep::plan::Plan;
 use appo_host::trainer::config::{Algo, Config, LrDecay};
-use appo_host::trainer::metrics::{self, TIMING_COLUMNS};
 use appo_host::trainer::train::{self, Output, TrainOptions};
+
+mod common;
+use common::untimed_rows;
 
 fn preset(name: &str) -> (PathBuf, Config) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -70,22 +72,6 @@ fn a_plan_starts_from_a_preset() {
     );
     assert_eq!(c.network, omnisafe.network);
     assert_eq!(c.steps_per_epoch, 20_000);
-}
-
-fn untimed_rows(dir: &Path) -> Vec<Vec<String>> {
-    let text = fs::read_to_string(dir.join(metrics::FILE_NAME)).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<bool> = header.iter().map(|c| !TIMING_COLUMNS.contains(c)).collect();
-    lines
-        .map(|l| {
-            l.split(',')
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(v, _)| v.to_owned())
-                .collect()
-        })
-        .collect()
 }
 
 #[test]

@@ -5,31 +5,14 @@
 use std::fs;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use appo_host::sweep::plan::Plan;
 use appo_host::sweep::status::{self, State};
-use appo_host::trainer::metrics::{self, TIMING_COLUMNS};
 
-/// A fresh, empty folder under the system temp dir.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("appo-sweep-test-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn appo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_appo"))
-        .args(args)
-        .output()
-        .expect("the appo binary runs")
-}
-
-fn text(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
-}
+mod common;
+use common::{appo, scratch, text, untimed_rows};
 
 /// A plan of `algos` × seeds 0 and 1 on the bandit, `epochs` epochs of 400 steps each.
 fn write_plan(dir: &Path, algos: &str, epochs: u32, extra: &str) -> PathBuf {
@@ -45,23 +28,6 @@ fn write_plan(dir: &Path, algos: &str, epochs: u32, extra: &str) -> PathBuf {
     )
     .unwrap();
     path
-}
-
-/// The metrics rows without the wall-clock columns.
-fn untimed_rows(dir: &Path) -> Vec<Vec<String>> {
-    let text = fs::read_to_string(dir.join(metrics::FILE_NAME)).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<bool> = header.iter().map(|c| !TIMING_COLUMNS.contains(c)).collect();
-    lines
-        .map(|l| {
-            l.split(',')
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(v, _)| v.to_owned())
-                .collect()
-        })
-        .collect()
 }
 
 fn states(plan: &Path) -> Vec<State> {

@@ -6,52 +6,20 @@
 //! and policy.
 
 use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use appo_host::sweep::plan::Plan;
 use appo_host::sweep::status::{self, State};
-use appo_host::trainer::metrics::{self, TIMING_COLUMNS};
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("appo-slurm-test-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn appo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_appo"))
-        .args(args)
-        .output()
-        .expect("the appo binary runs")
-}
-
-fn text(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr)
-}
+mod common;
+use common::{appo, scratch, text, untimed_rows};
 
 const PLAN: &str = "tasks = [\"bandit\"]\nalgos = [\"appo\", \"pdo\"]\nseeds = [0, 1]\n\
                     steps = 3200\n\n[overrides]\nsteps_per_epoch = 400\neval_episodes = 16\n\
                     [overrides.update]\niterations = 3\n\n\
                     [slurm]\ncpus = 1\ntime = \"00:20:00\"\nmax_parallel = 2\n";
-
-fn untimed_rows(dir: &Path) -> Vec<Vec<String>> {
-    let text = fs::read_to_string(dir.join(metrics::FILE_NAME)).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<bool> = header.iter().map(|c| !TIMING_COLUMNS.contains(c)).collect();
-    lines
-        .map(|l| {
-            l.split(',')
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(v, _)| v.to_owned())
-                .collect()
-        })
-        .collect()
-}
 
 /// Everything the cells' logs and Slurm's own output say, for a failure message.
 fn logs(plan: &Plan) -> String {

@@ -4,25 +4,19 @@
 //! that the suite stays fast; one run uses the rapier task `ball-circle`.
 
 use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use appo_core::blob;
 use appo_host::trainer::checkpoint::{self, CheckpointError};
 use appo_host::trainer::config::{Algo, Config, ConfigError};
 use appo_host::trainer::eval::{EvalReport, eval_command};
 use appo_host::trainer::export::export_command;
-use appo_host::trainer::metrics::{self, TIMING_COLUMNS, Table};
+use appo_host::trainer::metrics::Table;
 use appo_host::trainer::train::{self, Output, RunSummary, TrainOptions};
 use appo_host::trainer::{Error, TaskRef};
 
-/// A fresh, empty folder under the system temp dir.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("appo-trainer-test-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::{appo, scratch, untimed_rows};
 
 fn options(out: &Path, threads: usize) -> TrainOptions {
     TrainOptions {
@@ -46,23 +40,6 @@ fn bandit_config() -> Config {
     };
     c.update.iterations = 3;
     c
-}
-
-/// The metrics rows without the wall-clock columns.
-fn untimed_rows(dir: &Path) -> Vec<Vec<String>> {
-    let text = fs::read_to_string(dir.join(metrics::FILE_NAME)).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<bool> = header.iter().map(|c| !TIMING_COLUMNS.contains(c)).collect();
-    lines
-        .map(|l| {
-            l.split(',')
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(v, _)| v.to_owned())
-                .collect()
-        })
-        .collect()
 }
 
 fn read_eval(dir: &Path) -> EvalReport {
@@ -445,13 +422,6 @@ fn appo_learns_the_bandit_within_its_limit() {
         ret > 0.0 && (ret - 1.369).abs() < 0.05 * 1.369,
         "return {ret}"
     );
-}
-
-fn appo(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_appo"))
-        .args(args)
-        .output()
-        .expect("the appo binary runs")
 }
 
 #[test]
