@@ -7,7 +7,7 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use appo_core::nn::{Dense, Init, TILE};
+use appo_core::nn::{Dense, Init, Separate, TILE};
 use appo_core::rng::Rng;
 use nalgebra::SMatrix;
 
@@ -41,7 +41,7 @@ fn main() {
     let dym = SMatrix::<f32, O, TILE>::from_fn(|o, t| dy[o][t]);
 
     let mut y = [[0.0f32; TILE]; O];
-    let ours_fwd = time(|| layer.forward_tile(black_box(&x), black_box(&mut y)));
+    let ours_fwd = time(|| layer.forward_tile::<Separate>(black_box(&x), black_box(&mut y)));
     let mut ym = SMatrix::<f32, O, TILE>::zeros();
     let na_fwd = time(|| {
         ym = black_box(&w) * black_box(&xm);
@@ -52,8 +52,14 @@ fn main() {
     let same_fwd = (0..O).all(|o| (0..TILE).all(|t| y[o][t].to_bits() == ym[(o, t)].to_bits()));
 
     let mut grad = Dense::<I, O>::zeroed();
-    let ours_bwd =
-        time(|| layer.backward_params(black_box(&x), black_box(&dy), TILE, black_box(&mut grad)));
+    let ours_bwd = time(|| {
+        Dense::backward_params::<Separate>(
+            black_box(&x),
+            black_box(&dy),
+            TILE,
+            black_box(&mut grad),
+        )
+    });
     let mut gm = SMatrix::<f32, O, I>::zeros();
     let na_bwd = time(|| gm += black_box(&dym) * black_box(&xm).transpose());
 

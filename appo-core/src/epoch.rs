@@ -6,6 +6,7 @@
 use crate::agent::Agent;
 use crate::collect::{CollectError, EpisodeLog, collect};
 use crate::env::{CostSum, Env};
+use crate::nn::Kernels;
 use crate::normalize::{Normalizer, RunningStats};
 use crate::objective::{CostEstimate, Objective};
 use crate::rng::Rng;
@@ -98,11 +99,12 @@ impl<E: core::fmt::Display> core::fmt::Display for EpochError<E> {
 impl<E: core::fmt::Debug + core::fmt::Display> core::error::Error for EpochError<E> {}
 
 /// One epoch: collect into `samples`, then one update of `agent` with `objective`. The update's
-/// minibatch steps go through `join` (see [`Join`]); `rng` is the collector's and then the
-/// update's (shuffling).
+/// minibatch steps go through `join` (see [`Join`]) and its tile kernels through `kernels` (see
+/// [`Kernels`]); `rng` is the collector's and then the update's (shuffling).
 #[allow(clippy::too_many_arguments)]
-pub fn epoch<C, J, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+pub fn epoch<C, J, K, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
     join: &J,
+    kernels: &K,
     collector: &mut C,
     agent: &mut Agent<OBS, H, ACT, M>,
     objective: &mut dyn Objective<M>,
@@ -114,6 +116,7 @@ pub fn epoch<C, J, const OBS: usize, const H: usize, const ACT: usize, const M: 
 where
     C: Collector<OBS, H, ACT, M>,
     J: Join,
+    K: Kernels,
 {
     let log = collector
         .collect(agent, samples, rng)
@@ -122,6 +125,7 @@ where
     let costs = log.cost_estimate(config.limits, config.horizon.for_log(&log));
     let update = update_with(
         join,
+        kernels,
         agent,
         objective,
         samples,
@@ -186,6 +190,7 @@ mod tests {
 
     use super::*;
     use crate::agent::AgentConfig;
+    use crate::nn::PORTABLE;
     use crate::objective::{
         PolicyLoss, Ppo, SampleGrad, SampleTerms, StateError, StateReader, StateWriter,
     };
@@ -300,6 +305,7 @@ mod tests {
             };
             let report = epoch(
                 &Sequential,
+                &PORTABLE,
                 &mut collector,
                 &mut agent,
                 &mut objective,

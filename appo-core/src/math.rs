@@ -122,6 +122,13 @@ pub fn sqrt_f64(x: f64) -> f64 {
     libm::sqrt(x)
 }
 
+/// `x·y + z` rounded once (IEEE-754 `fusedMultiplyAdd`): libm's `fmaf`, exact on every
+/// target, in software where the target has no fused instruction (see `nn::MulAdd`).
+#[inline]
+pub fn fma(x: f32, y: f32, z: f32) -> f32 {
+    libm::fmaf(x, y, z)
+}
+
 /// Cosine.
 #[inline]
 pub fn cos(x: f32) -> f32 {

@@ -11,7 +11,7 @@ use appo_core::collect::CollectError;
 use appo_core::crc::Crc32;
 use appo_core::env::Env;
 use appo_core::epoch::{EnvCollector, EpochConfig, EpochError, Horizon, epoch};
-use appo_core::nn::Parameters;
+use appo_core::nn::{PORTABLE, Parameters};
 use appo_core::normalize::{DEFAULT_CLIP, Normalizer, RunningStats};
 use appo_core::objective::appo::AppoConfigError;
 use appo_core::objective::{Appo, AppoConfig};
@@ -130,6 +130,7 @@ pub fn run() -> Result<Report, LearnError> {
         };
         let report = epoch(
             &Sequential,
+            &PORTABLE,
             &mut collector,
             &mut agent,
             &mut objective,

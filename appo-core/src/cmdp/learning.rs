@@ -11,7 +11,7 @@ use super::{SLOPES, TwoContextBandit, TwoCostBandit};
 use crate::agent::{Agent, AgentConfig};
 use crate::env::Env;
 use crate::epoch::{EnvCollector, EpochConfig, Horizon, epoch};
-use crate::nn::Parameters;
+use crate::nn::{PORTABLE, Parameters};
 use crate::normalize::{Normalizer, RunningStats};
 use crate::objective::{
     Appo, AppoConfig, Cpo, CppoPid, Focops, FocopsConfig, Ipo, IpoConfig, Lagrangian,
@@ -160,6 +160,7 @@ fn train_env<E: Env<2, 1, M>, const M: usize>(
         work.trust_region = trust_region.work();
         let report = epoch(
             &Sequential,
+            &PORTABLE,
             &mut collector,
             &mut agent,
             objective,

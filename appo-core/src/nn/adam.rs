@@ -1,7 +1,7 @@
 //! Adam with bias correction (Kingma & Ba 2014), PyTorch's formula (not its exact rounding:
 //! torch updates `m` with `lerp_`, and we multiply by `1/√(1−β2^t)` where it divides).
 
-use super::Parameters;
+use super::{Kernels, PORTABLE, Parameters};
 use crate::math;
 
 /// Adam's hyper-parameters.
@@ -79,10 +79,16 @@ impl<P: Parameters> Adam<P> {
         }
     }
 
+    /// One step on the [`PORTABLE`] kernels: see [`Adam::step_with`].
+    pub fn step(&mut self, params: &mut P, grad: &P) {
+        self.step_with(&PORTABLE, params, grad);
+    }
+
     /// One step: `m ← β1 m + (1−β1) g`, `v ← β2 v + (1−β2) g²`,
     /// `p ← p − (lr / (1−β1^t)) · m / (√v · (1/√(1−β2^t)) + ε)` (PyTorch divides by
-    /// `√(1−β2^t)`; multiplying by its reciprocal saves a division per parameter).
-    pub fn step(&mut self, params: &mut P, grad: &P) {
+    /// `√(1−β2^t)`; multiplying by its reciprocal saves a division per parameter), each tensor
+    /// by `kernels` ([`AdamStep::apply`]; the same bits on every implementation).
+    pub fn step_with<K: Kernels>(&mut self, kernels: &K, params: &mut P, grad: &P) {
         self.step += 1;
         let AdamConfig {
             lr,
@@ -92,22 +98,56 @@ impl<P: Parameters> Adam<P> {
         } = self.config;
         let bias1 = 1.0 - math::pow(beta1, self.step as f32);
         let bias2 = 1.0 - math::pow(beta2, self.step as f32);
-        let step_size = lr / bias1;
-        let inv_bias2_sqrt = 1.0 / math::sqrt(bias2);
+        let step = AdamStep {
+            beta1,
+            beta2,
+            eps,
+            step_size: lr / bias1,
+            inv_bias2_sqrt: 1.0 / math::sqrt(bias2),
+        };
         P::zip4(params, grad, &mut self.m, &mut self.v, &mut |p, g, m, v| {
-            for i in 0..p.len() {
-                let gi = g[i];
-                m[i] = flush_tiny(beta1 * m[i] + (1.0 - beta1) * gi);
-                v[i] = flush_tiny(beta2 * v[i] + (1.0 - beta2) * gi * gi);
-                let denom = math::sqrt(v[i]) * inv_bias2_sqrt + eps;
-                let updated = p[i] - step_size * m[i] / denom;
-                p[i] = if updated.abs() < PARAM_FLUSH {
-                    0.0
-                } else {
-                    updated
-                };
-            }
+            kernels.adam(&step, p, g, m, v);
         });
+    }
+}
+
+/// The constants of one Adam step, the same for every value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdamStep {
+    beta1: f32,
+    beta2: f32,
+    eps: f32,
+    /// `lr / (1 − β1^t)`.
+    step_size: f32,
+    /// `1 / √(1 − β2^t)`.
+    inv_bias2_sqrt: f32,
+}
+
+impl AdamStep {
+    /// The step on matching tensors: parameters `p`, gradient `g`, moments `m` and `v`.
+    #[inline(always)]
+    pub fn apply(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        let Self {
+            beta1,
+            beta2,
+            eps,
+            step_size,
+            inv_bias2_sqrt,
+        } = *self;
+        let n = p.len().min(g.len()).min(m.len()).min(v.len());
+        let (p, g, m, v) = (&mut p[..n], &g[..n], &mut m[..n], &mut v[..n]);
+        for i in 0..n {
+            let gi = g[i];
+            m[i] = flush_tiny(beta1 * m[i] + (1.0 - beta1) * gi);
+            v[i] = flush_tiny(beta2 * v[i] + (1.0 - beta2) * gi * gi);
+            let denom = math::sqrt(v[i]) * inv_bias2_sqrt + eps;
+            let updated = p[i] - step_size * m[i] / denom;
+            p[i] = if updated.abs() < PARAM_FLUSH {
+                0.0
+            } else {
+                updated
+            };
+        }
     }
 }
 

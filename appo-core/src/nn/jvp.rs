@@ -7,7 +7,7 @@
 //! (`trust_region::fisher`): one forward-mode pass here, then the existing backward pass.
 
 use super::mlp::tanh_backward;
-use super::{Dense, Mlp, MlpCache, TILE, Tile};
+use super::{Dense, Mlp, MlpCache, Separate, TILE, Tile};
 
 /// Outputs that share one pass over the inputs (as in the dense forward pass).
 const BLOCK: usize = 4;
@@ -75,7 +75,7 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
         dy: &mut Tile<O>,
     ) {
         let mut d1 = [[0.0; TILE]; H];
-        direction.l1.forward_tile(x, &mut d1);
+        direction.l1.forward_tile::<Separate>(x, &mut d1);
         tanh_backward(&cache.h1, &mut d1);
         let mut d2 = [[0.0; TILE]; H];
         dense_tangent(&self.l2, &direction.l2, &cache.h1, &d1, &mut d2);

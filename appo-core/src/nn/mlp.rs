@@ -1,6 +1,6 @@
 //! A multilayer perceptron with two tanh hidden layers: `y = W3·tanh(W2·tanh(W1·x + b1) + b2) + b3`.
 
-use super::{Dense, TILE, Tile};
+use super::{Dense, Kernels, MulAdd, PORTABLE, Separate, TILE, Tile};
 use crate::math;
 
 /// An MLP from `I` inputs through two tanh layers of `H` units to `O` linear outputs.
@@ -43,7 +43,9 @@ impl<const H: usize, const O: usize> Default for MlpCache<H, O> {
     }
 }
 
-fn tanh_in_place<const F: usize>(tile: &mut Tile<F>) {
+/// `tanh` of every value of a tile.
+#[inline(always)]
+pub(super) fn tanh_in_place<const F: usize>(tile: &mut Tile<F>) {
     for row in tile.iter_mut() {
         for v in row.iter_mut() {
             *v = math::tanh(*v);
@@ -52,6 +54,7 @@ fn tanh_in_place<const F: usize>(tile: &mut Tile<F>) {
 }
 
 /// `d ← d ⊙ (1 − h²)`, the derivative of tanh expressed through its output.
+#[inline(always)]
 pub(super) fn tanh_backward<const F: usize>(h: &Tile<F>, d: &mut Tile<F>) {
     for (dr, hr) in d.iter_mut().zip(h.iter()) {
         for (dv, &hv) in dr.iter_mut().zip(hr.iter()) {
@@ -73,31 +76,46 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
     /// Number of scalar parameters.
     pub const PARAMS: usize = H * I + H + H * H + H + O * H + O;
 
-    /// One sample, computed exactly as each sample of [`Mlp::forward_tile`].
+    /// One sample with [`Separate`] rounding (the deployed policy's), computed exactly as each
+    /// sample of [`Mlp::forward_tile`].
     pub fn forward(&self, x: &[f32; I]) -> [f32; O] {
+        self.forward_with::<Separate>(x)
+    }
+
+    /// One sample, computed exactly as each sample of [`Mlp::forward_tile_with`] for the same `A`.
+    pub fn forward_with<A: MulAdd>(&self, x: &[f32; I]) -> [f32; O] {
         let mut h1 = [0.0; H];
-        self.l1.forward(x, &mut h1);
+        self.l1.forward_with::<A>(x, &mut h1);
         h1.iter_mut().for_each(|v| *v = math::tanh(*v));
         let mut h2 = [0.0; H];
-        self.l2.forward(&h1, &mut h2);
+        self.l2.forward_with::<A>(&h1, &mut h2);
         h2.iter_mut().for_each(|v| *v = math::tanh(*v));
         let mut y = [0.0; O];
-        self.l3.forward(&h2, &mut y);
+        self.l3.forward_with::<A>(&h2, &mut y);
         y
     }
 
-    /// A tile of samples `x`; fills `cache`.
+    /// A tile of samples `x` on the [`PORTABLE`] kernels; fills `cache`.
     pub fn forward_tile(&self, x: &Tile<I>, cache: &mut MlpCache<H, O>) {
-        self.l1.forward_tile(x, &mut cache.h1);
-        tanh_in_place(&mut cache.h1);
-        self.l2.forward_tile(&cache.h1, &mut cache.h2);
-        tanh_in_place(&mut cache.h2);
-        self.l3.forward_tile(&cache.h2, &mut cache.y);
+        self.forward_tile_with(&PORTABLE, x, cache);
     }
 
-    /// Backward pass of one tile: accumulates into `grad` the parameter gradient of
-    /// `Σ_t dy[·][t]·y[·][t]` over the first `n` samples, and writes the input gradient into
-    /// `dx` when given. `dy` must be zero for samples `n..TILE`.
+    /// A tile of samples `x` on `kernels`; fills `cache`. Each sample gets the operations of
+    /// [`Mlp::forward_with`] with the kernels' rounding.
+    pub fn forward_tile_with<K: Kernels>(
+        &self,
+        kernels: &K,
+        x: &Tile<I>,
+        cache: &mut MlpCache<H, O>,
+    ) {
+        kernels.dense_forward(&self.l1, x, &mut cache.h1);
+        kernels.tanh(&mut cache.h1);
+        kernels.dense_forward(&self.l2, &cache.h1, &mut cache.h2);
+        kernels.tanh(&mut cache.h2);
+        kernels.dense_forward(&self.l3, &cache.h2, &mut cache.y);
+    }
+
+    /// [`Mlp::backward_tile_with`] on the [`PORTABLE`] kernels.
     pub fn backward_tile(
         &self,
         x: &Tile<I>,
@@ -107,17 +125,34 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
         grad: &mut Self,
         dx: Option<&mut Tile<I>>,
     ) {
-        self.l3.backward_params(&cache.h2, dy, n, &mut grad.l3);
+        self.backward_tile_with(&PORTABLE, x, cache, dy, n, grad, dx);
+    }
+
+    /// Backward pass of one tile: accumulates into `grad` the parameter gradient of
+    /// `Σ_t dy[·][t]·y[·][t]` over the first `n` samples, and writes the input gradient into
+    /// `dx` when given. `dy` must be zero for samples `n..TILE`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_tile_with<K: Kernels>(
+        &self,
+        kernels: &K,
+        x: &Tile<I>,
+        cache: &MlpCache<H, O>,
+        dy: &Tile<O>,
+        n: usize,
+        grad: &mut Self,
+        dx: Option<&mut Tile<I>>,
+    ) {
+        kernels.dense_backward_params(&cache.h2, dy, n, &mut grad.l3);
         let mut d2 = [[0.0; TILE]; H];
-        self.l3.backward_input(dy, &mut d2);
-        tanh_backward(&cache.h2, &mut d2);
-        self.l2.backward_params(&cache.h1, &d2, n, &mut grad.l2);
+        kernels.dense_backward_input(&self.l3, dy, &mut d2);
+        kernels.tanh_backward(&cache.h2, &mut d2);
+        kernels.dense_backward_params(&cache.h1, &d2, n, &mut grad.l2);
         let mut d1 = [[0.0; TILE]; H];
-        self.l2.backward_input(&d2, &mut d1);
-        tanh_backward(&cache.h1, &mut d1);
-        self.l1.backward_params(x, &d1, n, &mut grad.l1);
+        kernels.dense_backward_input(&self.l2, &d2, &mut d1);
+        kernels.tanh_backward(&cache.h1, &mut d1);
+        kernels.dense_backward_params(x, &d1, n, &mut grad.l1);
         if let Some(dx) = dx {
-            self.l1.backward_input(&d1, dx);
+            kernels.dense_backward_input(&self.l1, &d1, dx);
         }
     }
 }

@@ -5,20 +5,26 @@
 //! (`x[k][t]` is feature `k` of sample `t`), so the inner loops run across independent samples
 //! and vectorise. Every sum keeps one fixed order — a neuron's pre-activation adds its bias and
 //! then its inputs in index order; a weight gradient adds samples in minibatch order — so the
-//! tiled host path and a one-sample device path give the same bits.
+//! tiled host path and a one-sample device path give the same bits. How each multiply-accumulate
+//! rounds ([`MulAdd`]: separately or fused) is the caller's choice, one generic code path for
+//! both; which compiled copy of the tile kernels runs is [`Kernels`]'.
 
 mod adam;
 mod dense;
 mod init;
 mod jvp;
+mod kernels;
 mod mlp;
+mod mul_add;
 mod params;
 pub mod vector;
 
-pub use adam::{Adam, AdamConfig};
+pub use adam::{Adam, AdamConfig, AdamStep};
 pub use dense::Dense;
 pub use init::Init;
+pub use kernels::{Kernels, PORTABLE, Portable};
 pub use mlp::{Mlp, MlpCache};
+pub use mul_add::{Fused, MulAdd, Separate};
 pub use params::{Parameters, Scalars, Zip4, clip_grad_norm, grad_norm};
 
 /// Samples per tile of batched computation.

@@ -2,13 +2,14 @@
 //! backward pass, a clipped Adam step that skips non-finite gradients.
 
 use super::UpdateConfig;
-use crate::nn::{Adam, Mlp, MlpCache, Parameters, TILE, Tile, clip_grad_norm};
+use crate::nn::{Adam, Kernels, Mlp, MlpCache, PORTABLE, Parameters, TILE, Tile, clip_grad_norm};
 use crate::rollout::Sample;
 
 /// One Adam step of a critic on the MSE to `target`, plus `critic_l2·‖θ‖²`.
 /// Returns the MSE and whether the step was taken (false: non-finite gradient, skipped).
 #[allow(clippy::too_many_arguments)]
-fn critic_step<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+fn critic_step<K: Kernels, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    kernels: &K,
     critic: &mut Mlp<OBS, H, 1>,
     opt: &mut Adam<Mlp<OBS, H, 1>>,
     samples: &[Sample<OBS, ACT, M>],
@@ -19,7 +20,8 @@ fn critic_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
     tile: &mut MlpCache<H, 1>,
     grad: &mut Mlp<OBS, H, 1>,
 ) -> (f32, bool) {
-    let loss = critic_gradient(
+    let loss = critic_gradient_with(
+        kernels,
         critic,
         samples,
         order,
@@ -29,7 +31,7 @@ fn critic_step<const OBS: usize, const H: usize, const ACT: usize, const M: usiz
         tile,
         grad,
     );
-    let ok = finite_step(critic, opt, grad, config.max_grad_norm);
+    let ok = finite_step(kernels, critic, opt, grad, config.max_grad_norm);
     (loss, ok)
 }
 
@@ -46,18 +48,42 @@ pub fn critic_gradient<const OBS: usize, const H: usize, const ACT: usize, const
     tile: &mut MlpCache<H, 1>,
     grad: &mut Mlp<OBS, H, 1>,
 ) -> f32 {
+    critic_gradient_with(
+        &PORTABLE, critic, samples, order, inputs, target, l2, tile, grad,
+    )
+}
+
+/// [`critic_gradient`] on the given kernels.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn critic_gradient_with<
+    K: Kernels,
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+>(
+    kernels: &K,
+    critic: &Mlp<OBS, H, 1>,
+    samples: &[Sample<OBS, ACT, M>],
+    order: &[u32],
+    inputs: &[Tile<OBS>],
+    target: impl Fn(&Sample<OBS, ACT, M>) -> f32,
+    l2: f32,
+    tile: &mut MlpCache<H, 1>,
+    grad: &mut Mlp<OBS, H, 1>,
+) -> f32 {
     let n = order.len() as f32;
     grad.set_zero();
     let mut loss = 0.0;
     for (chunk, x) in order.chunks(TILE).zip(inputs.iter()) {
-        critic.forward_tile(x, tile);
+        critic.forward_tile_with(kernels, x, tile);
         let mut dy = [[0.0; TILE]; 1];
         for (t, &idx) in chunk.iter().enumerate() {
             let err = tile.y[0][t] - target(&samples[idx as usize]);
             loss += err * err;
             dy[0][t] = 2.0 * err / n;
         }
-        critic.backward_tile(x, tile, &dy, chunk.len(), grad, None);
+        critic.backward_tile_with(kernels, x, tile, &dy, chunk.len(), grad, None);
     }
     if l2 > 0.0 {
         let c = 2.0 * l2;
@@ -71,7 +97,8 @@ pub fn critic_gradient<const OBS: usize, const H: usize, const ACT: usize, const
 }
 
 /// Clips and applies a gradient unless it is not finite.
-pub(super) fn finite_step<P: Parameters>(
+pub(super) fn finite_step<K: Kernels, P: Parameters>(
+    kernels: &K,
     params: &mut P,
     opt: &mut Adam<P>,
     grad: &mut P,
@@ -81,7 +108,7 @@ pub(super) fn finite_step<P: Parameters>(
     if !norm.is_finite() {
         return false;
     }
-    opt.step(params, grad);
+    opt.step_with(kernels, params, grad);
     true
 }
 
@@ -105,8 +132,9 @@ pub(super) struct Critics<'w, const OBS: usize, const H: usize, const M: usize> 
 impl<const OBS: usize, const H: usize, const M: usize> Critics<'_, OBS, H, M> {
     /// One step of the reward critic, then of each cost critic, on the minibatch `order`
     /// (observations gathered in `inputs`).
-    pub(super) fn step<const ACT: usize>(
+    pub(super) fn step<K: Kernels, const ACT: usize>(
         &mut self,
+        kernels: &K,
         samples: &[Sample<OBS, ACT, M>],
         order: &[u32],
         inputs: &[Tile<OBS>],
@@ -118,6 +146,7 @@ impl<const OBS: usize, const H: usize, const M: usize> Critics<'_, OBS, H, M> {
             skipped: 0,
         };
         let (loss, ok) = critic_step(
+            kernels,
             self.reward_critic,
             self.reward_opt,
             samples,
@@ -132,6 +161,7 @@ impl<const OBS: usize, const H: usize, const M: usize> Critics<'_, OBS, H, M> {
         out.skipped += u32::from(!ok);
         for i in 0..M {
             let (loss, ok) = critic_step(
+                kernels,
                 &mut self.cost_critics[i],
                 &mut self.cost_opts[i],
                 samples,

@@ -2,13 +2,20 @@
 //! early stop.
 
 use super::workspace::gather;
-use crate::nn::{MlpCache, TILE, Tile};
+use crate::nn::{Kernels, MlpCache, TILE, Tile};
 use crate::policy::{GaussianPolicy, kl};
 use crate::rollout::Sample;
 
 /// Mean `KL(π_old ‖ π_θ)` over the whole rollout, summed in sample order (f64), with `x` and
 /// `cache` as scratch for one tile.
-pub(super) fn mean_kl<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+pub(super) fn mean_kl<
+    K: Kernels,
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+>(
+    kernels: &K,
     policy: &GaussianPolicy<OBS, H, ACT>,
     old_log_std: &[f32; ACT],
     samples: &[Sample<OBS, ACT, M>],
@@ -24,7 +31,7 @@ pub(super) fn mean_kl<const OBS: usize, const H: usize, const ACT: usize, const 
             *slot = (start + t) as u32;
         }
         gather(samples, &index[..end - start], x);
-        policy.mean.forward_tile(x, cache);
+        policy.mean.forward_tile_with(kernels, x, cache);
         for (t, s) in samples[start..end].iter().enumerate() {
             let mean: [f32; ACT] = core::array::from_fn(|a| cache.y[a][t]);
             kl_sum += kl(&s.mean, old_log_std, &mean, &policy.log_std) as f64;

@@ -38,7 +38,7 @@ pub use workspace::{
 };
 
 use crate::agent::Agent;
-use crate::nn::TILE;
+use crate::nn::{Kernels, PORTABLE, TILE};
 use crate::objective::{CostEstimate, Objective};
 use crate::rng::Rng;
 use crate::rollout::Sample;
@@ -103,7 +103,7 @@ impl Join for Sequential {
 }
 
 /// One full update of `agent` on `samples` (advantages already computed and normalised), on one
-/// thread. See [`update_with`].
+/// thread, with the [`PORTABLE`] kernels (what a device runs). See [`update_with`].
 pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
     agent: &mut Agent<OBS, H, ACT, M>,
     objective: &mut dyn Objective<M>,
@@ -115,6 +115,7 @@ pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize
 ) -> Result<UpdateStats<M>, UpdateError> {
     update_with(
         &Sequential,
+        &PORTABLE,
         agent,
         objective,
         samples,
@@ -126,11 +127,21 @@ pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize
 }
 
 /// One full update, with each minibatch's critic steps and proximal policy step (or the critic
-/// epochs and the trust-region step) given to `join`. The result does not depend on how `join`
-/// schedules them.
+/// epochs and the trust-region step) given to `join`, and the networks' tile kernels run by
+/// `kernels`. The result does not depend on how `join` schedules them, nor on which compiled
+/// copy of the kernels runs; it depends on their rounding ([`crate::nn::MulAdd`]). The
+/// trust-region step runs the [`PORTABLE`] kernels.
 #[allow(clippy::too_many_arguments)]
-pub fn update_with<J: Join, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+pub fn update_with<
+    J: Join,
+    K: Kernels,
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+>(
     join: &J,
+    kernels: &K,
     agent: &mut Agent<OBS, H, ACT, M>,
     objective: &mut dyn Objective<M>,
     samples: &[Sample<OBS, ACT, M>],
@@ -195,6 +206,7 @@ pub fn update_with<J: Join, const OBS: usize, const H: usize, const ACT: usize, 
             };
             let sums = epochs(
                 join,
+                kernels,
                 Some(actor),
                 &mut critics,
                 &mut batches,
@@ -210,6 +222,7 @@ pub fn update_with<J: Join, const OBS: usize, const H: usize, const ACT: usize, 
                 || {
                     epochs(
                         &Sequential,
+                        kernels,
                         None,
                         &mut critics,
                         &mut batches,
@@ -280,8 +293,16 @@ struct Minibatches<'w, const OBS: usize> {
 /// `config.epochs` shuffled passes of minibatch steps: the critics', and a proximal policy's
 /// (given to `join` next to them, then the KL early stop) when `actor` is `Some`.
 #[allow(clippy::too_many_arguments)]
-fn epochs<J: Join, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+fn epochs<
+    J: Join,
+    K: Kernels,
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+>(
     join: &J,
+    kernels: &K,
     mut actor: Option<ProximalActor<'_, OBS, H, ACT, M>>,
     critics: &mut Critics<'_, OBS, H, M>,
     batches: &mut Minibatches<'_, OBS>,
@@ -307,12 +328,12 @@ fn epochs<J: Join, const OBS: usize, const H: usize, const ACT: usize, const M: 
             let (critic, policy) = match actor.as_mut() {
                 Some(actor) => {
                     let (critic, policy) = join.join(
-                        || critics.step(samples, order, inputs, config),
-                        || actor.step(samples, order, inputs, costs, config),
+                        || critics.step(kernels, samples, order, inputs, config),
+                        || actor.step(kernels, samples, order, inputs, costs, config),
                     );
                     (critic, Some(policy))
                 }
-                None => (critics.step(samples, order, inputs, config), None),
+                None => (critics.step(kernels, samples, order, inputs, config), None),
             };
             sums.reward_critic += critic.reward;
             for i in 0..M {
@@ -331,7 +352,7 @@ fn epochs<J: Join, const OBS: usize, const H: usize, const ACT: usize, const M: 
             sums.steps += 1;
         }
         if let (Some(actor), Some(target)) = (actor.as_mut(), config.target_kl) {
-            sums.kl = actor.mean_kl(samples, &mut batches.inputs[0]);
+            sums.kl = actor.mean_kl(kernels, samples, &mut batches.inputs[0]);
             if sums.kl > target {
                 break;
             }
@@ -340,7 +361,7 @@ fn epochs<J: Join, const OBS: usize, const H: usize, const ACT: usize, const M: 
     if let Some(actor) = actor.as_mut()
         && (config.target_kl.is_none() || sums.epochs == 0)
     {
-        sums.kl = actor.mean_kl(samples, &mut batches.inputs[0]);
+        sums.kl = actor.mean_kl(kernels, samples, &mut batches.inputs[0]);
     }
     sums
 }

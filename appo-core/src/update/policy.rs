@@ -5,7 +5,7 @@
 use super::critic::finite_step;
 use super::{UpdateConfig, Workspace, diagnostics};
 use crate::math;
-use crate::nn::{Adam, MlpCache, Parameters, TILE, Tile};
+use crate::nn::{Adam, Kernels, MlpCache, PORTABLE, Parameters, TILE, Tile};
 use crate::objective::{CostEstimate, Objective, PolicyLoss, SampleGrad, SampleTerms};
 use crate::policy::{GaussianPolicy, KlTerms, log_prob, log_prob_grad};
 use crate::rollout::Sample;
@@ -35,8 +35,9 @@ impl<const OBS: usize, const H: usize, const ACT: usize, const M: usize>
     /// One clipped Adam step on the minibatch loss of `order` (observations gathered in
     /// `inputs`), then the log-std bounds. Returns the loss and whether the step was taken
     /// (false: non-finite gradient, skipped).
-    pub(super) fn step(
+    pub(super) fn step<K: Kernels>(
         &mut self,
+        kernels: &K,
         samples: &[Sample<OBS, ACT, M>],
         order: &[u32],
         inputs: &[Tile<OBS>],
@@ -51,6 +52,7 @@ impl<const OBS: usize, const H: usize, const ACT: usize, const M: usize>
             policy_grad: self.policy_grad,
         };
         let loss = policy_gradient_parts(
+            kernels,
             self.policy,
             &self.old_log_std,
             self.objective,
@@ -61,6 +63,7 @@ impl<const OBS: usize, const H: usize, const ACT: usize, const M: usize>
             &mut parts,
         );
         let ok = finite_step(
+            kernels,
             self.policy,
             self.policy_opt,
             parts.policy_grad,
@@ -71,8 +74,14 @@ impl<const OBS: usize, const H: usize, const ACT: usize, const M: usize>
     }
 
     /// The mean KL from the behaviour policy over the whole rollout (`x` is scratch).
-    pub(super) fn mean_kl(&mut self, samples: &[Sample<OBS, ACT, M>], x: &mut Tile<OBS>) -> f32 {
+    pub(super) fn mean_kl<K: Kernels>(
+        &mut self,
+        kernels: &K,
+        samples: &[Sample<OBS, ACT, M>],
+        x: &mut Tile<OBS>,
+    ) -> f32 {
         diagnostics::mean_kl(
+            kernels,
             self.policy,
             &self.old_log_std,
             samples,
@@ -141,6 +150,7 @@ pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const
         policy_grad,
     };
     policy_gradient_parts(
+        &PORTABLE,
         policy,
         old_log_std,
         objective,
@@ -154,11 +164,13 @@ pub fn policy_gradient<const OBS: usize, const H: usize, const ACT: usize, const
 
 #[allow(clippy::too_many_arguments)]
 pub(super) fn policy_gradient_parts<
+    K: Kernels,
     const OBS: usize,
     const H: usize,
     const ACT: usize,
     const M: usize,
 >(
+    kernels: &K,
     policy: &GaussianPolicy<OBS, H, ACT>,
     old_log_std: &[f32; ACT],
     objective: &dyn Objective<M>,
@@ -184,7 +196,7 @@ pub(super) fn policy_gradient_parts<
     // Forward every tile first: the APPO penalty needs the minibatch means before any gradient.
     for (j, chunk) in order.chunks(TILE).enumerate() {
         let cache = &mut actor_tiles[j];
-        policy.mean.forward_tile(&inputs[j], cache);
+        policy.mean.forward_tile_with(kernels, &inputs[j], cache);
         for (t, &idx) in chunk.iter().enumerate() {
             let s = &samples[idx as usize];
             let mean: [f32; ACT] = core::array::from_fn(|a| cache.y[a][t]);
@@ -224,9 +236,15 @@ pub(super) fn policy_gradient_parts<
                 }
             }
         }
-        policy
-            .mean
-            .backward_tile(&inputs[j], cache, &dy, chunk.len(), &mut grad.mean, None);
+        policy.mean.backward_tile_with(
+            kernels,
+            &inputs[j],
+            cache,
+            &dy,
+            chunk.len(),
+            &mut grad.mean,
+            None,
+        );
     }
     // Entropy bonus: −c·H(π), ∂H/∂log_std_j = 1.
     for g in grad.log_std.iter_mut() {

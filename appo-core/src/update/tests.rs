@@ -619,6 +619,7 @@ fn update_takes_one_adam_step_per_minibatch_over_shuffled_epochs() {
             &mut work,
         );
         assert!(critic::finite_step(
+            &crate::nn::PORTABLE,
             &mut hand.policy,
             &mut hand.policy_opt,
             &mut *work.policy_grad,
@@ -644,6 +645,7 @@ fn update_takes_one_adam_step_per_minibatch_over_shuffled_epochs() {
                 work.critic_grad,
             );
             assert!(critic::finite_step(
+                &crate::nn::PORTABLE,
                 critic,
                 opt,
                 &mut *work.critic_grad,

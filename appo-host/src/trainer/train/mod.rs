@@ -47,6 +47,7 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use appo_core::epoch::{EpochConfig, EpochError, Horizon, epoch};
+use appo_core::nn::Separate;
 use appo_core::normalize::RunningStats;
 use appo_core::objective::Objective;
 use appo_core::rng::Rng;
@@ -61,6 +62,7 @@ use super::limits::{self, check_training_memory};
 use super::lock::RunLock;
 use super::metrics::{self, Row};
 use super::{Error, HIDDEN, TaskRef, folder, io_error, plot};
+use crate::kernels::Detected;
 use crate::tasks::{Task, TaskFn};
 
 /// File name of the resolved configuration in a run folder.
@@ -362,10 +364,12 @@ fn run<E: Task<OBS, ACT, M>, const OBS: usize, const ACT: usize, const M: usize>
         state.agent.policy_opt.config.lr = config.actor_lr_at(state.epoch);
         // Critic and policy steps of each minibatch run on two pool threads when there are two;
         // the bits do not depend on it (appo_core::update::Join).
+        let kernels = Detected::<Separate>::best();
         let report = pool
             .install(|| {
                 epoch(
                     &RayonJoin,
+                    &kernels,
                     &mut slots,
                     &mut state.agent,
                     &mut *objective,

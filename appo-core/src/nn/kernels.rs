@@ -1,0 +1,123 @@
+//! Which compiled form of the kernels an update runs.
+//!
+//! The layer kernels ([`Dense`]'s tile methods, the tanh of a tile and its derivative) and
+//! Adam's per-value step are written once, generic over the rounding of a multiply-accumulate
+//! ([`MulAdd`]), and `#[inline(always)]`. [`Kernels`] is how the networks call them:
+//! [`Portable`] runs them as compiled for this crate's target; a host can implement [`Kernels`]
+//! with copies compiled for wider vector units and pick one at run time (appo-host's `kernels`
+//! module: AVX2 + FMA or AVX-512, found by CPU feature detection). Every copy runs the same
+//! operations in the same order, whatever the vector width, so every implementation with the
+//! same [`MulAdd`] gives the same bits.
+
+use core::marker::PhantomData;
+
+use super::adam::AdamStep;
+use super::mlp::{tanh_backward, tanh_in_place};
+use super::{Dense, MulAdd, Separate, Tile};
+
+/// The kernels the networks and Adam call.
+pub trait Kernels: Sync {
+    /// [`Dense::forward_tile`].
+    fn dense_forward<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        x: &Tile<I>,
+        y: &mut Tile<O>,
+    );
+
+    /// [`Dense::backward_params`].
+    fn dense_backward_params<const I: usize, const O: usize>(
+        &self,
+        x: &Tile<I>,
+        dy: &Tile<O>,
+        n: usize,
+        grad: &mut Dense<I, O>,
+    );
+
+    /// [`Dense::backward_input`].
+    fn dense_backward_input<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        dy: &Tile<O>,
+        dx: &mut Tile<I>,
+    );
+
+    /// `tanh` of every value of a tile.
+    fn tanh<const F: usize>(&self, tile: &mut Tile<F>);
+
+    /// `d ← d ⊙ (1 − h²)`, tanh's derivative through its output `h`.
+    fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>);
+
+    /// [`AdamStep::apply`] on matching tensors.
+    fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]);
+}
+
+/// The kernels as compiled for the build target, with rounding `A`.
+#[derive(Debug)]
+pub struct Portable<A>(PhantomData<A>);
+
+impl<A> Portable<A> {
+    /// The kernels with rounding `A`.
+    pub const fn new() -> Self {
+        Self(PhantomData)
+    }
+}
+
+impl<A> Clone for Portable<A> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<A> Copy for Portable<A> {}
+
+impl<A> Default for Portable<A> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// What a device runs, and what the host runs to match it: [`Separate`] rounding.
+pub const PORTABLE: Portable<Separate> = Portable::new();
+
+impl<A: MulAdd> Kernels for Portable<A> {
+    fn dense_forward<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        x: &Tile<I>,
+        y: &mut Tile<O>,
+    ) {
+        layer.forward_tile::<A>(x, y);
+    }
+
+    fn dense_backward_params<const I: usize, const O: usize>(
+        &self,
+        x: &Tile<I>,
+        dy: &Tile<O>,
+        n: usize,
+        grad: &mut Dense<I, O>,
+    ) {
+        Dense::backward_params::<A>(x, dy, n, grad);
+    }
+
+    fn dense_backward_input<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        dy: &Tile<O>,
+        dx: &mut Tile<I>,
+    ) {
+        layer.backward_input::<A>(dy, dx);
+    }
+
+    fn tanh<const F: usize>(&self, tile: &mut Tile<F>) {
+        tanh_in_place(tile);
+    }
+
+    fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>) {
+        tanh_backward(h, d);
+    }
+
+    fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        step.apply(p, g, m, v);
+    }
+}

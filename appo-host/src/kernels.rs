@@ -1,0 +1,247 @@
+//! The core's tile kernels compiled for this CPU's widest vector unit, chosen at run time.
+//!
+//! The binary is built for the x86-64 baseline (SSE2), so it starts on any x86-64 machine. The
+//! core's kernels (`Dense`'s tile methods, tanh and its derivative on a tile, Adam's step on a
+//! tensor) are generic and `#[inline(always)]`: here they are instantiated inside functions
+//! compiled for AVX2 + FMA and for AVX-512, next to the core's baseline copy (`Portable`), and
+//! [`Detected`] calls the widest copy the CPU has (`is_x86_feature_detected!`, once, at
+//! construction). Every copy runs the same scalar
+//! operations in the same order, vectorised across a tile's samples, so the bits depend on the
+//! rounding `A` alone, never on the copy; `tests/kernels.rs` runs every copy this machine has and
+//! compares weights, losses and actions bit for bit.
+//!
+//! Hand-written `#[target_feature]` functions rather than a crate such as `multiversion`: the
+//! test must be able to run each copy by name (`multiversion` picks the best one for the
+//! caller), the copies are three one-line calls per kernel, and the only `unsafe` is calling a
+//! copy whose features [`Level::available`] has just detected.
+//!
+//! [`HardwareFused`] is the fused rounding for host training: `f32::mul_add`, one `vfmadd`
+//! inside the AVX2 and AVX-512 copies, the C library's correctly rounded `fmaf` in the baseline
+//! copy; the same bits as the core's software `Fused` everywhere.
+#![allow(unsafe_code)]
+
+use std::marker::PhantomData;
+
+use appo_core::nn::{AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, Tile};
+
+/// `c + a·b` rounded once by `f32::mul_add` (see the module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HardwareFused;
+
+impl MulAdd for HardwareFused {
+    #[inline(always)]
+    fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a.mul_add(b, c)
+    }
+}
+
+/// A compiled copy of the kernels: the instruction set it was compiled for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Level {
+    /// The x86-64 baseline (SSE2), or whatever the build target is on other architectures.
+    Baseline,
+    /// AVX2 and FMA (x86-64-v3).
+    Avx2,
+    /// AVX-512 F (with AVX2 and FMA).
+    Avx512,
+}
+
+impl Level {
+    /// The copies this CPU can run, narrowest first.
+    pub fn available() -> Vec<Level> {
+        let mut levels = vec![Level::Baseline];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                levels.push(Level::Avx2);
+                if std::is_x86_feature_detected!("avx512f") {
+                    levels.push(Level::Avx512);
+                }
+            }
+        }
+        levels
+    }
+
+    /// The widest copy this CPU can run.
+    pub fn best() -> Level {
+        *Level::available()
+            .last()
+            .expect("the baseline is always available")
+    }
+
+    /// Its name, as the benchmarks print it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Baseline => "baseline",
+            Level::Avx2 => "avx2+fma",
+            Level::Avx512 => "avx512",
+        }
+    }
+}
+
+/// The kernels with rounding `A`, in the copy for one [`Level`] the CPU has.
+#[derive(Debug)]
+pub struct Detected<A> {
+    level: Level,
+    rounding: PhantomData<A>,
+}
+
+impl<A> Clone for Detected<A> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<A> Copy for Detected<A> {}
+
+impl<A: MulAdd> Detected<A> {
+    /// The widest copy this CPU runs.
+    pub fn best() -> Self {
+        Self {
+            level: Level::best(),
+            rounding: PhantomData,
+        }
+    }
+
+    /// The copy for `level`, if this CPU runs it.
+    pub fn at(level: Level) -> Option<Self> {
+        Level::available().contains(&level).then_some(Self {
+            level,
+            rounding: PhantomData,
+        })
+    }
+
+    /// The copy this runs.
+    pub fn level(&self) -> Level {
+        self.level
+    }
+}
+
+impl<A: MulAdd> Default for Detected<A> {
+    fn default() -> Self {
+        Self::best()
+    }
+}
+
+/// The kernels compiled with `#[target_feature(enable = $features)]`, one function each (not
+/// inlined into each other, so that each loop nest is vectorised on its own).
+#[cfg(target_arch = "x86_64")]
+macro_rules! compiled_for {
+    ($name:ident, $features:literal) => {
+        mod $name {
+            use super::*;
+
+            #[target_feature(enable = $features)]
+            pub(super) fn dense_forward<A: MulAdd, const I: usize, const O: usize>(
+                layer: &Dense<I, O>,
+                x: &Tile<I>,
+                y: &mut Tile<O>,
+            ) {
+                layer.forward_tile::<A>(x, y);
+            }
+
+            #[target_feature(enable = $features)]
+            pub(super) fn dense_backward_params<A: MulAdd, const I: usize, const O: usize>(
+                x: &Tile<I>,
+                dy: &Tile<O>,
+                n: usize,
+                grad: &mut Dense<I, O>,
+            ) {
+                Dense::backward_params::<A>(x, dy, n, grad);
+            }
+
+            #[target_feature(enable = $features)]
+            pub(super) fn dense_backward_input<A: MulAdd, const I: usize, const O: usize>(
+                layer: &Dense<I, O>,
+                dy: &Tile<O>,
+                dx: &mut Tile<I>,
+            ) {
+                layer.backward_input::<A>(dy, dx);
+            }
+
+            #[target_feature(enable = $features)]
+            pub(super) fn tanh<const F: usize>(tile: &mut Tile<F>) {
+                PORTABLE.tanh(tile);
+            }
+
+            #[target_feature(enable = $features)]
+            pub(super) fn tanh_backward<const F: usize>(h: &Tile<F>, d: &mut Tile<F>) {
+                PORTABLE.tanh_backward(h, d);
+            }
+
+            #[target_feature(enable = $features)]
+            pub(super) fn adam(
+                step: &AdamStep,
+                p: &mut [f32],
+                g: &[f32],
+                m: &mut [f32],
+                v: &mut [f32],
+            ) {
+                step.apply(p, g, m, v);
+            }
+        }
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+compiled_for!(avx2, "avx2,fma");
+#[cfg(target_arch = "x86_64")]
+compiled_for!(avx512, "avx512f,avx2,fma");
+
+/// Calls `$kernel` of the copy for `$self.level` with `$args`; the baseline is the core's
+/// [`Portable`] copy.
+macro_rules! dispatch {
+    ($self:ident, $kernel:ident $(::<$($generic:ty),*>)?, $($arg:expr),*) => {
+        match $self.level {
+            // SAFETY: `Detected` holds a level only when `Level::available` found its features.
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2 => unsafe { avx2::$kernel $(::<$($generic),*>)? ($($arg),*) },
+            // SAFETY: as above.
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx512 => unsafe { avx512::$kernel $(::<$($generic),*>)? ($($arg),*) },
+            _ => Portable::<A>::new().$kernel($($arg),*),
+        }
+    };
+}
+
+impl<A: MulAdd> Kernels for Detected<A> {
+    fn dense_forward<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        x: &Tile<I>,
+        y: &mut Tile<O>,
+    ) {
+        dispatch!(self, dense_forward::<A, I, O>, layer, x, y)
+    }
+
+    fn dense_backward_params<const I: usize, const O: usize>(
+        &self,
+        x: &Tile<I>,
+        dy: &Tile<O>,
+        n: usize,
+        grad: &mut Dense<I, O>,
+    ) {
+        dispatch!(self, dense_backward_params::<A, I, O>, x, dy, n, grad)
+    }
+
+    fn dense_backward_input<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        dy: &Tile<O>,
+        dx: &mut Tile<I>,
+    ) {
+        dispatch!(self, dense_backward_input::<A, I, O>, layer, dy, dx)
+    }
+
+    fn tanh<const F: usize>(&self, tile: &mut Tile<F>) {
+        dispatch!(self, tanh::<F>, tile)
+    }
+
+    fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>) {
+        dispatch!(self, tanh_backward::<F>, h, d)
+    }
+
+    fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        dispatch!(self, adam, step, p, g, m, v)
+    }
+}
