@@ -10,7 +10,8 @@
 //! same work, one thread, interleaved with ours, and prints the ratios of this run. Pin the
 //! whole run to one core: the peer inherits the affinity.
 //!
-//! `taskset -c 1 cargo run --release -p appo-host --example bench_update -- [--minibatch 64] [--repeats 3] [--rounds 2] [--peer]`
+//! `taskset -c 1 cargo run --release -p appo-host --example bench_update -- [--minibatch 64]
+//! [--repeats 3] [--rounds 1] [--samples 20000] [--only separate|fused] [--peer]`
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -27,22 +28,27 @@ use appo_host::kernels::{Detected, HardwareFused};
 const OBS: usize = 60;
 const H: usize = 64;
 const ACT: usize = 2;
-const N: usize = 20_000;
 const EPOCHS: u32 = 10;
 
 struct Args {
+    samples: usize,
     minibatch: usize,
     repeats: usize,
     rounds: usize,
     peer: bool,
+    /// Only this rounding ("separate" or "fused"), e.g. for counting instructions under
+    /// callgrind.
+    only: Option<String>,
 }
 
 fn parse_args() -> Args {
     let mut args = Args {
+        samples: 20_000,
         minibatch: 64,
         repeats: 3,
         rounds: 1,
         peer: false,
+        only: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -55,7 +61,9 @@ fn parse_args() -> Args {
             "--minibatch" => args.minibatch = value("--minibatch"),
             "--repeats" => args.repeats = value("--repeats"),
             "--rounds" => args.rounds = value("--rounds"),
+            "--samples" => args.samples = value("--samples"),
             "--peer" => args.peer = true,
+            "--only" => args.only = it.next(),
             other => panic!("unknown argument {other}"),
         }
     }
@@ -63,9 +71,9 @@ fn parse_args() -> Args {
 }
 
 /// The rollout the update trains on: random observations, the agent's own actions.
-fn samples(agent: &Agent<OBS, H, ACT, 1>) -> Vec<Sample<OBS, ACT, 1>> {
+fn samples(agent: &Agent<OBS, H, ACT, 1>, n: usize) -> Vec<Sample<OBS, ACT, 1>> {
     let mut rng = Rng::new(2);
-    let mut samples = vec![Sample::<OBS, ACT, 1>::ZERO; N];
+    let mut samples = vec![Sample::<OBS, ACT, 1>::ZERO; n];
     for s in samples.iter_mut() {
         s.obs = std::array::from_fn(|_| rng.normal());
         let (action, mean, log_prob) = agent.policy.sample(&s.obs, &mut rng);
@@ -87,9 +95,10 @@ fn thread_cpu_ns() -> Option<u64> {
 }
 
 /// Best wall time and mean thread CPU time of `repeats` updates, each from the same agent.
-fn time_update<A: MulAdd>(kernels: &Detected<A>, minibatch: usize, repeats: usize) -> (f64, f64) {
+fn time_update<A: MulAdd>(kernels: &Detected<A>, args: &Args) -> (f64, f64) {
+    let (n, minibatch, repeats) = (args.samples, args.minibatch, args.repeats);
     let start_agent = Box::new(Agent::<OBS, H, ACT, 1>::new(&AgentConfig::default(), 1));
-    let samples = samples(&start_agent);
+    let samples = samples(&start_agent, n);
     let config = UpdateConfig {
         epochs: EPOCHS,
         minibatch,
@@ -101,7 +110,7 @@ fn time_update<A: MulAdd>(kernels: &Detected<A>, minibatch: usize, repeats: usiz
         limit: [25.0],
         horizon: 1000.0,
     };
-    let mut memory = WorkspaceBuf::<OBS, H, ACT, 1>::new(N, minibatch);
+    let mut memory = WorkspaceBuf::<OBS, H, ACT, 1>::new(n, minibatch);
     let mut best = f64::INFINITY;
     let cpu_start = thread_cpu_ns();
     for _ in 0..repeats {
@@ -132,7 +141,7 @@ fn time_update<A: MulAdd>(kernels: &Detected<A>, minibatch: usize, repeats: usiz
 }
 
 /// The peer's figures of one run: minimum wall time and median process CPU time, in seconds.
-fn run_peer(minibatch: usize, repeats: usize) -> Result<(f64, f64), String> {
+fn run_peer(args: &Args) -> Result<(f64, f64), String> {
     let home = std::env::var("HOME").unwrap_or_default();
     let venv = std::env::var("APPO_PEERS_VENV").unwrap_or(format!("{home}/.cache/appo-peers"));
     let dir = std::env::var("APPO_PEERS")
@@ -141,8 +150,9 @@ fn run_peer(minibatch: usize, repeats: usize) -> Result<(f64, f64), String> {
     let script = dir.join("ppo_update_bench.py");
     let out = Command::new(format!("{venv}/bin/python"))
         .arg(&script)
-        .args(["--minibatch", &minibatch.to_string(), "--threads", "1"])
-        .args(["--reps", &repeats.to_string()])
+        .args(["--minibatch", &args.minibatch.to_string(), "--threads", "1"])
+        .args(["--reps", &args.repeats.to_string()])
+        .args(["--samples", &args.samples.to_string()])
         .output()
         .map_err(|e| format!("{venv}/bin/python {}: {e}", script.display()))?;
     if !out.status.success() {
@@ -171,8 +181,8 @@ fn load() -> String {
         .unwrap_or_default()
 }
 
-fn report(name: &str, wall: f64, cpu: f64, peer: Option<(f64, f64)>) {
-    let rate = (N as f64 * EPOCHS as f64) / wall;
+fn report(name: &str, samples: usize, (wall, cpu): (f64, f64), peer: Option<(f64, f64)>) {
+    let rate = (samples as f64 * EPOCHS as f64) / wall;
     print!(
         "  appo {name:<9} {wall:.3} s wall (best), {cpu:.3} s thread CPU (mean), {:.0} k samples·epochs/s",
         rate / 1e3
@@ -192,16 +202,18 @@ fn main() {
     let separate = Detected::<Separate>::best();
     let fused = Detected::<HardwareFused>::best();
     println!(
-        "update obs {OBS} hidden {H}x{H} act {ACT} cost 1, {N} samples x {EPOCHS} epochs, minibatch {}, one thread, kernels {}",
+        "update obs {OBS} hidden {H}x{H} act {ACT} cost 1, {} samples x {EPOCHS} epochs, minibatch {}, one thread, kernels {}",
+        args.samples,
         args.minibatch,
         separate.level().name()
     );
     for round in 1..=args.rounds {
         println!("round {round}, load {}", load());
-        let (sep_wall, sep_cpu) = time_update(&separate, args.minibatch, args.repeats);
-        let (fus_wall, fus_cpu) = time_update(&fused, args.minibatch, args.repeats);
+        let run = |name: &str| args.only.as_deref().is_none_or(|only| only == name);
+        let separate_times = run("separate").then(|| time_update(&separate, &args));
+        let fused_times = run("fused").then(|| time_update(&fused, &args));
         let peer = if args.peer {
-            match run_peer(args.minibatch, args.repeats) {
+            match run_peer(&args) {
                 Ok((wall, cpu)) => {
                     println!(
                         "  PyTorch peer   {wall:.3} s wall (best), {cpu:.3} s process CPU (median), load {}",
@@ -217,7 +229,11 @@ fn main() {
         } else {
             None
         };
-        report("separate", sep_wall, sep_cpu, peer);
-        report("fused", fus_wall, fus_cpu, peer);
+        if let Some(times) = separate_times {
+            report("separate", args.samples, times, peer);
+        }
+        if let Some(times) = fused_times {
+            report("fused", args.samples, times, peer);
+        }
     }
 }

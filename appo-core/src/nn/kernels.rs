@@ -81,6 +81,7 @@ impl<A> Default for Portable<A> {
 pub const PORTABLE: Portable<Separate> = Portable::new();
 
 impl<A: MulAdd> Kernels for Portable<A> {
+    #[inline(always)]
     fn dense_forward<const I: usize, const O: usize>(
         &self,
         layer: &Dense<I, O>,
@@ -90,6 +91,7 @@ impl<A: MulAdd> Kernels for Portable<A> {
         layer.forward_tile::<A>(x, y);
     }
 
+    #[inline(always)]
     fn dense_backward_params<const I: usize, const O: usize>(
         &self,
         x: &Tile<I>,
@@ -100,6 +102,7 @@ impl<A: MulAdd> Kernels for Portable<A> {
         Dense::backward_params::<A>(x, dy, n, grad);
     }
 
+    #[inline(always)]
     fn dense_backward_input<const I: usize, const O: usize>(
         &self,
         layer: &Dense<I, O>,
@@ -109,14 +112,17 @@ impl<A: MulAdd> Kernels for Portable<A> {
         layer.backward_input::<A>(dy, dx);
     }
 
+    #[inline(always)]
     fn tanh<const F: usize>(&self, tile: &mut Tile<F>) {
         tanh_in_place(tile);
     }
 
+    #[inline(always)]
     fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>) {
         tanh_backward(h, d);
     }
 
+    #[inline(always)]
     fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
         step.apply(p, g, m, v);
     }

@@ -43,23 +43,20 @@ impl<const H: usize, const O: usize> Default for MlpCache<H, O> {
     }
 }
 
-/// `tanh` of every value of a tile.
+/// `tanh` of every value of a tile. (One flat loop: with a loop per feature row, LLVM may
+/// vectorise across rows with gathers.)
 #[inline(always)]
 pub(super) fn tanh_in_place<const F: usize>(tile: &mut Tile<F>) {
-    for row in tile.iter_mut() {
-        for v in row.iter_mut() {
-            *v = math::tanh(*v);
-        }
+    for v in tile.as_flattened_mut() {
+        *v = math::tanh(*v);
     }
 }
 
 /// `d ← d ⊙ (1 − h²)`, the derivative of tanh expressed through its output.
 #[inline(always)]
 pub(super) fn tanh_backward<const F: usize>(h: &Tile<F>, d: &mut Tile<F>) {
-    for (dr, hr) in d.iter_mut().zip(h.iter()) {
-        for (dv, &hv) in dr.iter_mut().zip(hr.iter()) {
-            *dv *= 1.0 - hv * hv;
-        }
+    for (dv, &hv) in d.as_flattened_mut().iter_mut().zip(h.as_flattened()) {
+        *dv *= 1.0 - hv * hv;
     }
 }
 

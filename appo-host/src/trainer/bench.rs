@@ -2,17 +2,16 @@
 //! configuration: 20 000 steps per epoch, 40 update iterations, minibatch 64, 64×64 networks.
 //!
 //! The KL early stop is off so every one of the 40 iterations runs (the slowest case; OmniSafe's
-//! early stop can only shorten its update). The peer is OmniSafe 0.5 on SafetyPointGoal1 at
-//! 118–130 env-steps/s on one thread of this machine (issue 4).
+//! early stop can only shorten its update). The peer, OmniSafe 0.5's PPOLag on SafetyPointGoal1,
+//! is not a figure kept here: `appo bench --peer` runs it ([`run_peer`]) right after ours, on the
+//! same CPUs, and prints the ratio of the two.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use super::Error;
 use super::config::{Algo, Config};
 use super::train::{Output, RunSummary, TrainOptions, train};
-
-/// OmniSafe 0.5's end-to-end figure on one thread (midpoint of 118–130 env-steps/s).
-pub const OMNISAFE_STEPS_PER_S: f64 = 124.0;
 
 /// What `appo bench` measured.
 #[derive(Clone, Debug, PartialEq)]
@@ -56,4 +55,52 @@ pub fn bench(
     let run = train(bench_config(task, algo, epochs), &options)?;
     let steps_per_s = run.session_steps as f64 / (run.rollout_s + run.update_s);
     Ok(BenchReport { run, steps_per_s })
+}
+
+/// Runs the peer, `omnisafe_ppolag.py EPOCHS THREADS` from `peers` (`../shared/peers` in this
+/// project) with `python` (the venv `setup.sh` there installs), and returns its end-to-end
+/// env-steps/s, or what went wrong. Its log folders go under `runs`.
+pub fn run_peer(
+    python: &Path,
+    peers: &Path,
+    epochs: u32,
+    threads: usize,
+    runs: &Path,
+) -> Result<f64, String> {
+    let script = peers.join("omnisafe_ppolag.py");
+    let out = Command::new(python)
+        .arg(&script)
+        .args([epochs.to_string(), threads.to_string()])
+        .env("RUNS", runs)
+        .output()
+        .map_err(|e| format!("{} {}: {e}", python.display(), script.display()))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        return Err(format!(
+            "{} exited with {}: {}",
+            script.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    peer_steps_per_s(&text).ok_or_else(|| format!("no env-steps/s in the peer's output:\n{text}"))
+}
+
+/// The figure of the peer's `TOTAL learn() wall … -> N env-steps/s` line.
+fn peer_steps_per_s(output: &str) -> Option<f64> {
+    let line = output.lines().find(|l| l.starts_with("TOTAL learn()"))?;
+    let before = line.strip_suffix(" env-steps/s")?;
+    before.rsplit(' ').next()?.parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_the_peers_figure() {
+        let out = "torch threads in use: 1\nTOTAL learn() wall 238.1 s for 40000 env steps -> 168 env-steps/s\ninside";
+        assert_eq!(peer_steps_per_s(out), Some(168.0));
+        assert_eq!(peer_steps_per_s("TOTAL learn() wall 1 s"), None);
+    }
 }

@@ -165,6 +165,16 @@ pub struct BenchArgs {
     /// Folder for the benchmark's run.
     #[arg(long, default_value = "runs/bench")]
     pub out: PathBuf,
+    /// Also run the peer (OmniSafe 0.5 PPOLag, `omnisafe_ppolag.py`) on the same number of
+    /// epochs and threads, right after ours, and print the ratio.
+    #[arg(long)]
+    pub peer: bool,
+    /// Folder of the peer scripts.
+    #[arg(long, default_value = "../shared/peers")]
+    pub peers: PathBuf,
+    /// The peers' Python (the venv of their `setup.sh`; default `~/.cache/appo-peers`).
+    #[arg(long)]
+    pub peer_python: Option<PathBuf>,
 }
 
 impl TrainArgs {
@@ -455,16 +465,36 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), Error> {
     let r = &report.run;
     let epochs = r.epochs.max(1) as f64;
     println!(
-        "per epoch: rollout {:.2} s, update {:.2} s; end to end {:.0} env-steps/s \
-         ({:.0}x OmniSafe 0.5's {} on one thread)",
+        "per epoch: rollout {:.2} s, update {:.2} s; end to end {:.0} env-steps/s; load {}",
         r.rollout_s / epochs,
         r.update_s / epochs,
         report.steps_per_s,
-        report.steps_per_s / bench::OMNISAFE_STEPS_PER_S,
-        bench::OMNISAFE_STEPS_PER_S
+        load_average()
     );
     println!("run folder: {}", r.run_dir.display());
+    if args.peer {
+        let python = args.peer_python.clone().unwrap_or_else(|| {
+            let home = std::env::var_os("HOME").unwrap_or_default();
+            PathBuf::from(home).join(".cache/appo-peers/bin/python")
+        });
+        let runs = args.out.join("peer");
+        match bench::run_peer(&python, &args.peers, args.epochs, args.threads, &runs) {
+            Ok(peer) => println!(
+                "peer OmniSafe 0.5 PPOLag: {peer:.0} env-steps/s; load {}; ratio {:.1}x",
+                load_average(),
+                report.steps_per_s / peer
+            ),
+            Err(e) => println!("peer failed: {e}"),
+        }
+    }
     Ok(())
+}
+
+/// The 1-, 5- and 15-minute load averages (Linux), printed next to every figure.
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".to_owned())
 }
 
 fn dispatch(cli: Cli) -> Result<(), Error> {

@@ -47,7 +47,7 @@ use std::sync::atomic::Ordering;
 use std::time::Instant;
 
 use appo_core::epoch::{EpochConfig, EpochError, Horizon, epoch};
-use appo_core::nn::Separate;
+
 use appo_core::normalize::RunningStats;
 use appo_core::objective::Objective;
 use appo_core::rng::Rng;
@@ -62,7 +62,7 @@ use super::limits::{self, check_training_memory};
 use super::lock::RunLock;
 use super::metrics::{self, Row};
 use super::{Error, HIDDEN, TaskRef, folder, io_error, plot};
-use crate::kernels::Detected;
+use crate::kernels::{Detected, HardwareFused};
 use crate::tasks::{Task, TaskFn};
 
 /// File name of the resolved configuration in a run folder.
@@ -363,8 +363,10 @@ fn run<E: Task<OBS, ACT, M>, const OBS: usize, const ACT: usize, const M: usize>
         // The schedule is a function of the epoch alone, so a resumed run continues it exactly.
         state.agent.policy_opt.config.lr = config.actor_lr_at(state.epoch);
         // Critic and policy steps of each minibatch run on two pool threads when there are two;
-        // the bits do not depend on it (appo_core::update::Join).
-        let kernels = Detected::<Separate>::best();
+        // the bits do not depend on it (appo_core::update::Join). The kernels are the widest copy
+        // this CPU runs, with fused multiply-adds: the same bits on every copy (crate::kernels),
+        // and cheaper than separate rounding (README, "Speed"); the device never runs this update.
+        let kernels = Detected::<HardwareFused>::best();
         let report = pool
             .install(|| {
                 epoch(
