@@ -5,17 +5,23 @@
 //! the two sides of a comparison use the same one. Every dense kernel is written once, generic
 //! over [`MulAdd`]; the caller picks the rounding.
 //!
-//! What each costs, measured (see the README's speed section for the commands):
-//! - x86-64 has a fused multiply-add in hardware (FMA3, 2013 on); a host may implement
-//!   [`MulAdd`] with it (appo-host does, through `f32::mul_add`, inside kernels compiled for the
-//!   `fma` feature) and gets the bits of [`Fused`] at the speed of one instruction.
-//! - The Cortex-M4F has `VFMA.F32`, but reaching it from Rust needs `f32::mul_add` (std only) or
-//!   inline assembly (unsafe, not in this crate); [`Fused`] there is libm's software `fmaf`,
-//!   a call of several dozen instructions per multiply-accumulate.
+//! What each costs, measured on 2026-12-20 (commands in the README's "Speed" section):
+//! - Host, where x86-64 has the instruction (FMA3): appo-host implements [`MulAdd`] with
+//!   `f32::mul_add`, one `vfmadd` inside its AVX2 and AVX-512 kernel copies, the bits of
+//!   [`Fused`]. One benchmark update (obs 60, 64×64, 2 000 samples × 10 epochs, minibatch 64,
+//!   AVX2 copy, callgrind): 1 112 M instructions separate, 952 M fused (−14 %; the dense forward
+//!   171 M → 93 M, the input gradient 86 M → 47 M, the weight gradient 299 M → 235 M). The
+//!   20 000-sample update on the AVX-512 copy, thread CPU time on a loaded machine (load ≈ 12 on
+//!   2 cores): 0.55–0.58 s separate, 0.52–0.55 s fused.
+//! - Device: the Cortex-M4F has `VFMA.F32`, but reaching it from Rust needs `f32::mul_add`
+//!   (std only) or inline assembly (unsafe, not in this crate), so [`Fused`] there is libm's
+//!   software `fmaf`. One 64×64 inference in QEMU: 2 431 833 instructions fused against
+//!   38 012 separate (64×; about 300 instructions per multiply-accumulate), an estimated
+//!   2.86 M cycles against 52 900 (`firmware-example/SIZES.md`).
 //!
-//! So everything that must match a device (the deployed policy's inference, the on-device
-//! learning the QEMU test checks) uses [`Separate`], and host training may use a fused
-//! [`MulAdd`] of its own.
+//! The choice: everything that must match a device uses [`Separate`] on both sides (the
+//! deployed policy's inference, the on-device learning the QEMU test checks); host training
+//! runs fused kernels (appo-host's trainer), which the device never runs.
 
 use crate::math;
 
