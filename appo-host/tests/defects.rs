@@ -15,18 +15,13 @@ use appo_host::trainer::compare::{self, Run};
 use appo_host::trainer::config::Config;
 use appo_host::trainer::eval::eval_command;
 use appo_host::trainer::export::export_command;
-use appo_host::trainer::metrics::{self, TIMING_COLUMNS};
+use appo_host::trainer::metrics;
 use appo_host::trainer::plot::{self, Panel, Series};
 use appo_host::trainer::train::{self, Output, RunSummary, TrainOptions};
 use appo_host::trainer::{Error, TaskRef};
 
-/// A fresh, empty folder under the system temp dir.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("appo-defects-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::{appo, scratch, stderr, untimed_rows};
 
 fn options(out: &Path, stop_after: Option<u32>) -> TrainOptions {
     TrainOptions {
@@ -54,34 +49,6 @@ fn bandit_config() -> Config {
 
 fn resume(dir: &Path, stop_after: Option<u32>) -> Result<RunSummary, Error> {
     train::resume(dir, |_| Ok(()), &options(dir.parent().unwrap(), stop_after))
-}
-
-/// The metrics rows without the wall-clock columns.
-fn untimed_rows(dir: &Path) -> Vec<Vec<String>> {
-    let text = fs::read_to_string(dir.join(metrics::FILE_NAME)).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<bool> = header.iter().map(|c| !TIMING_COLUMNS.contains(c)).collect();
-    lines
-        .map(|l| {
-            l.split(',')
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(v, _)| v.to_owned())
-                .collect()
-        })
-        .collect()
-}
-
-fn appo(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_appo"))
-        .args(args)
-        .output()
-        .expect("the appo binary runs")
-}
-
-fn stderr(out: &std::process::Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 /// A long bandit run of the binary in `out`, killed when dropped.
@@ -590,10 +557,13 @@ fn a_checkpoint_with_a_nan_weight_is_refused() {
     let run = train::train(bandit_config(), &options(&out, Some(1))).unwrap();
     let path = run.run_dir.join("checkpoint.bin");
     let mut bytes = fs::read(&path).unwrap();
-    // magic, version, 4 sizes, config length and text, epoch, steps, RNG, multipliers, obs stats
-    // (count, mean [2], m2 [2]), the policy's parameter count: then its first weight.
-    let toml_len = u32::from_le_bytes(bytes[28..32].try_into().unwrap()) as usize;
-    let first = 32 + toml_len + 4 + 8 + 16 + 24 + 8 + 16 + 16 + 4;
+    // magic, version, 4 sizes, config length and text, epoch, steps, RNG, the objective's tag and
+    // state (each a length and its bytes), obs stats (count, mean [2], m2 [2]), the policy's
+    // parameter count: then its first weight.
+    let length = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+    let tag = 32 + length(28) + 4 + 8 + 16;
+    let state = tag + 4 + length(tag);
+    let first = state + 4 + length(state) + 8 + 16 + 16 + 4;
     bytes[first..first + 4].copy_from_slice(&f32::NAN.to_le_bytes());
     let body = bytes.len() - 4;
     let crc = crc32(&bytes[..body]);

@@ -4,25 +4,19 @@
 //! that the suite stays fast; one run uses the rapier task `ball-circle`.
 
 use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
 use appo_core::blob;
 use appo_host::trainer::checkpoint::{self, CheckpointError};
 use appo_host::trainer::config::{Algo, Config, ConfigError};
 use appo_host::trainer::eval::{EvalReport, eval_command};
 use appo_host::trainer::export::export_command;
-use appo_host::trainer::metrics::{self, TIMING_COLUMNS, Table};
+use appo_host::trainer::metrics::Table;
 use appo_host::trainer::train::{self, Output, RunSummary, TrainOptions};
 use appo_host::trainer::{Error, TaskRef};
 
-/// A fresh, empty folder under the system temp dir.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("appo-trainer-test-{}-{name}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::{appo, scratch, untimed_rows};
 
 fn options(out: &Path, threads: usize) -> TrainOptions {
     TrainOptions {
@@ -46,23 +40,6 @@ fn bandit_config() -> Config {
     };
     c.update.iterations = 3;
     c
-}
-
-/// The metrics rows without the wall-clock columns.
-fn untimed_rows(dir: &Path) -> Vec<Vec<String>> {
-    let text = fs::read_to_string(dir.join(metrics::FILE_NAME)).unwrap();
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let keep: Vec<bool> = header.iter().map(|c| !TIMING_COLUMNS.contains(c)).collect();
-    lines
-        .map(|l| {
-            l.split(',')
-                .zip(&keep)
-                .filter(|(_, k)| **k)
-                .map(|(v, _)| v.to_owned())
-                .collect()
-        })
-        .collect()
 }
 
 fn read_eval(dir: &Path) -> EvalReport {
@@ -103,6 +80,9 @@ fn small_run_writes_every_file_with_sane_contents() {
         "ep_cost",
         "lambda",
         "sigma",
+        "sigma_bar",
+        "violation_se",
+        "nu",
         "kl",
         "steps_per_s",
     ] {
@@ -116,15 +96,33 @@ fn small_run_writes_every_file_with_sane_contents() {
             .iter()
             .all(|&e| e == 400.0)
     );
-    // σ is written as f32 text: compare as f32.
+    // σ̄ grows from σ_0 up to σ_max; the σ in force is positive and at most σ̄. Written as f32
+    // text: compare as f32.
     let (sigma_init, sigma_max) = (config.appo.sigma_init, config.appo.sigma_max);
+    let sigma_bar = table.column("sigma_bar").unwrap();
+    assert!(
+        sigma_bar
+            .iter()
+            .all(|&s| (s as f32) >= sigma_init && (s as f32) <= sigma_max),
+        "{sigma_bar:?}"
+    );
     let sigma = table.column("sigma").unwrap();
     assert!(
         sigma
             .iter()
-            .all(|&s| (s as f32) >= sigma_init && (s as f32) <= sigma_max),
+            .zip(&sigma_bar)
+            .all(|(&s, &b)| s > 0.0 && s <= b),
         "{sigma:?}"
     );
+    // The σ in force of each update is min(σ̄, κ/SE) with the σ̄ the update started from (the
+    // row before's, σ_0 for the first) and this rollout's SE.
+    let se = table.column("violation_se").unwrap();
+    let mut previous_bar = sigma_init;
+    for ((&s, &se), &bar) in sigma.iter().zip(&se).zip(&sigma_bar) {
+        let want = previous_bar.min(config.appo.noise_step / se as f32);
+        assert!((s as f32 - want).abs() <= 1e-6 * want, "σ {s} vs {want}");
+        previous_bar = bar as f32;
+    }
 
     let svg = fs::read_to_string(dir.join("curves.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("episode cost") && svg.contains("lambda"));
@@ -404,8 +402,8 @@ fn eval_of_the_exported_blob_reproduces_the_trainers_evaluation() {
 /// cost over the last 10 epochs must end at the limit (within 3% for sampling noise: it sits on
 /// the boundary), the deployed mean-action policy's cost at or below it, and the return within 5%
 /// of the optimum. This can fail: without the constraint the return would keep growing.
-/// σ is per unit of episodic cost and the defaults are set for limits of 3–25 per episode; the
-/// bandit's limit is 1, so σ is set for that scale (as in the core's bandit test).
+/// APPO at its defaults: the violation is relative to the limit, so the defaults need no
+/// rescaling for the bandit's limit of 1.
 #[test]
 fn appo_learns_the_bandit_within_its_limit() {
     let out = scratch("learn");
@@ -423,9 +421,6 @@ fn appo_learns_the_bandit_within_its_limit() {
     config.network.log_std_init = half;
     config.update.log_std_min = half;
     config.update.log_std_max = half;
-    config.appo.sigma_init = 1.0;
-    config.appo.rho = 1.05;
-    config.appo.sigma_max = 20.0;
     let run = train::train(config, &options(&out, 2)).unwrap();
     let table = Table::read(&run.run_dir.join("metrics.csv")).unwrap();
     let tail = |c: &str| {
@@ -445,13 +440,6 @@ fn appo_learns_the_bandit_within_its_limit() {
         ret > 0.0 && (ret - 1.369).abs() < 0.05 * 1.369,
         "return {ret}"
     );
-}
-
-fn appo(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_appo"))
-        .args(args)
-        .output()
-        .expect("the appo binary runs")
 }
 
 #[test]
