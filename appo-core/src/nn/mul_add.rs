@@ -11,8 +11,10 @@
 //!   [`Fused`]. One benchmark update (obs 60, 64×64, 2 000 samples × 10 epochs, minibatch 64,
 //!   AVX2 copy, callgrind): 1 112 M instructions separate, 952 M fused (−14 %; the dense forward
 //!   171 M → 93 M, the input gradient 86 M → 47 M, the weight gradient 299 M → 235 M). The
-//!   20 000-sample update on the AVX-512 copy, thread CPU time on a loaded machine (load ≈ 12 on
-//!   2 cores): 0.55–0.58 s separate, 0.52–0.55 s fused.
+//!   20 000-sample update on the AVX-512 copy of a Zen 5, best wall time at load ≈ 5 on 2
+//!   cores: 0.517 s separate, 0.532 s fused at minibatch 64; 0.45–0.47 s and 0.46–0.54 s at
+//!   2000: no faster, within noise (the kernels keep four accumulators per block, half the
+//!   FMA's latency on a 16-sample tile).
 //! - Device: the Cortex-M4F has `VFMA.F32`, but reaching it from Rust needs `f32::mul_add`
 //!   (std only) or inline assembly (unsafe, not in this crate), so [`Fused`] there is libm's
 //!   software `fmaf`. One 64×64 inference in QEMU: 2 431 833 instructions fused against
@@ -21,7 +23,8 @@
 //!
 //! The choice: everything that must match a device uses [`Separate`] on both sides (the
 //! deployed policy's inference, the on-device learning the QEMU test checks); host training
-//! runs fused kernels (appo-host's trainer), which the device never runs.
+//! runs fused kernels (appo-host's trainer), which the device never runs: the same bits on every
+//! host copy, fewer instructions, and the option open for kernels shaped for the FMA latency.
 
 use crate::math;
 
