@@ -94,7 +94,29 @@ def robustness():
     return head + "\n".join(rows) + "\n"
 
 
+def epoch30k():
+    """epoch30k/<task>/<algo>/b<limit>/s<seed>: 30 000 steps per epoch, 2 M steps."""
+    rows = []
+    for task in ("ball-circle", "point-goal"):
+        for algo in ("appo", "pdo"):
+            runs = []
+            for path in sorted(glob.glob(os.path.join(HERE, "epoch30k", task, algo, "b*", "s*",
+                                                      "metrics.csv"))):
+                if os.path.exists(os.path.join(os.path.dirname(path), "eval.json")):
+                    runs.append(summary(load(path)))
+            if runs:
+                n = len(runs)
+                final = sum(r[0] for r in runs) / n
+                rows.append(f"| {task} | {algo} | {n} | **{final:.2f}** "
+                            f"({', '.join(f'{r[0]:.2f}' for r in runs)}) | "
+                            f"{sum(r[1] for r in runs) / n:.2f} | {sum(r[2] for r in runs) / n:.1f} |")
+    head = ("| task | algo | seeds | final cost / b (per seed) | mean \\|J_c − b\\| / b, 2nd half "
+            "| final return |\n|---|---|---:|---|---:|---:|\n")
+    return head + "\n".join(rows) + "\n"
+
+
 def main():
+    open(os.path.join(HERE, "epoch30k.md"), "w").write(epoch30k())
     data = groups()
     open(os.path.join(HERE, "table.md"), "w").write(table(data))
     for task, by_limit in data.items():
