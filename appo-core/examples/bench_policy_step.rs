@@ -18,7 +18,7 @@ use appo_core::objective::{
     Appo, AppoConfig, CostEstimate, Cpo, LagrangianConfig, Objective, Pcpo, TrpoLagrangian,
 };
 use appo_core::rng::Rng;
-use appo_core::rollout::{Sample, normalize_advantages};
+use appo_core::rollout::{Sample, synthetic};
 use appo_core::trust_region::{LineSearch, TrustRegionConfig};
 use appo_core::update::{UpdateConfig, UpdateStats, WorkspaceBuf, update};
 
@@ -89,16 +89,7 @@ fn main() {
     let agent = Box::new(PointAgent::new(&AgentConfig::default(), 1));
     let mut rng = Rng::new(2);
     let mut samples = vec![Sample::<OBS, ACT, 1>::ZERO; N];
-    for s in samples.iter_mut() {
-        s.obs = std::array::from_fn(|_| rng.normal());
-        let (action, mean, log_prob) = agent.policy.sample(&s.obs, &mut rng);
-        (s.action, s.mean, s.log_prob) = (action, mean, log_prob);
-        s.reward_advantage = rng.normal();
-        s.cost_advantage = [rng.normal()];
-        s.reward_return = rng.normal();
-        s.cost_return = [rng.uniform()];
-    }
-    normalize_advantages(&mut samples);
+    synthetic(&agent.policy, &mut rng, &mut samples);
     let config = UpdateConfig {
         epochs: 10,
         minibatch: 64,

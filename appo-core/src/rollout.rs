@@ -177,6 +177,25 @@ impl<'a, const OBS: usize, const ACT: usize, const M: usize> RolloutBuffer<'a, O
     }
 }
 
+/// A synthetic rollout for benchmarks and cross-path tests: standard-normal observations, the
+/// policy's own sampled actions, standard-normal advantages and reward returns, cost returns
+/// uniform in [0, 1), then [`normalize_advantages`] as the update expects.
+pub fn synthetic<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    policy: &crate::policy::GaussianPolicy<OBS, H, ACT>,
+    rng: &mut crate::rng::Rng,
+    samples: &mut [Sample<OBS, ACT, M>],
+) {
+    for s in samples.iter_mut() {
+        s.obs = core::array::from_fn(|_| rng.normal());
+        (s.action, s.mean, s.log_prob) = policy.sample(&s.obs, rng);
+        s.reward_advantage = rng.normal();
+        s.cost_advantage = core::array::from_fn(|_| rng.normal());
+        s.reward_return = rng.normal();
+        s.cost_return = core::array::from_fn(|_| rng.uniform());
+    }
+    normalize_advantages(samples);
+}
+
 /// Standardises reward advantages (`(A − mean) / (std + 1e-8)`) and centres cost advantages
 /// (`A − mean`), as OmniSafe and SafePO do. Sums run in `f64` in slice order.
 pub fn normalize_advantages<const OBS: usize, const ACT: usize, const M: usize>(

@@ -21,7 +21,7 @@ use appo_core::agent::{Agent, AgentConfig};
 use appo_core::nn::{MulAdd, Separate};
 use appo_core::objective::{Appo, AppoConfig, CostEstimate};
 use appo_core::rng::Rng;
-use appo_core::rollout::{Sample, normalize_advantages};
+use appo_core::rollout::{Sample, synthetic};
 use appo_core::update::{Sequential, UpdateConfig, WorkspaceBuf, update_with};
 use appo_host::kernels::{Detected, HardwareFused};
 
@@ -74,16 +74,7 @@ fn parse_args() -> Args {
 fn samples(agent: &Agent<OBS, H, ACT, 1>, n: usize) -> Vec<Sample<OBS, ACT, 1>> {
     let mut rng = Rng::new(2);
     let mut samples = vec![Sample::<OBS, ACT, 1>::ZERO; n];
-    for s in samples.iter_mut() {
-        s.obs = std::array::from_fn(|_| rng.normal());
-        let (action, mean, log_prob) = agent.policy.sample(&s.obs, &mut rng);
-        (s.action, s.mean, s.log_prob) = (action, mean, log_prob);
-        s.reward_advantage = rng.normal();
-        s.cost_advantage = [rng.normal()];
-        s.reward_return = rng.normal();
-        s.cost_return = [rng.uniform()];
-    }
-    normalize_advantages(&mut samples);
+    synthetic(&agent.policy, &mut rng, &mut samples);
     samples
 }
 

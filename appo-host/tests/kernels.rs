@@ -7,7 +7,7 @@ use appo_core::agent::{Agent, AgentConfig};
 use appo_core::nn::{Fused, Kernels, MlpCache, MulAdd, Parameters, Portable, Separate, TILE};
 use appo_core::objective::{Appo, AppoConfig, CostEstimate};
 use appo_core::rng::Rng;
-use appo_core::rollout::{Sample, normalize_advantages};
+use appo_core::rollout::{Sample, synthetic};
 use appo_core::update::{Sequential, UpdateConfig, UpdateStats, WorkspaceBuf, update_with};
 use appo_host::kernels::{Detected, HardwareFused, Level};
 
@@ -32,16 +32,7 @@ struct Outcome {
 fn rollout(agent: &TestAgent) -> Vec<Sample<OBS, ACT, 1>> {
     let mut rng = Rng::new(7);
     let mut samples = vec![Sample::<OBS, ACT, 1>::ZERO; N];
-    for s in samples.iter_mut() {
-        s.obs = std::array::from_fn(|_| rng.normal());
-        let (action, mean, log_prob) = agent.policy.sample(&s.obs, &mut rng);
-        (s.action, s.mean, s.log_prob) = (action, mean, log_prob);
-        s.reward_advantage = rng.normal();
-        s.cost_advantage = [rng.normal()];
-        s.reward_return = rng.normal();
-        s.cost_return = [rng.uniform()];
-    }
-    normalize_advantages(&mut samples);
+    synthetic(&agent.policy, &mut rng, &mut samples);
     samples
 }
 
