@@ -81,8 +81,9 @@
 //!
 //! # σ in force: bounded by the noise of the measured violation
 //! `J_ci(π_k)` is the mean over the rollout's finished episodes: ~20 on `ball-circle`, ~8 on
-//! `point-goal` and `ant-run` (10 000 steps per epoch). The best fixed σ differs across tasks by
-//! more than an order of magnitude, and what decides it is the noise of `e`. Measured, seed 0:
+//! `point-goal` and `ant-run` at 10 000 steps per epoch, where the measurements of this section
+//! were made (three times as many at the present default of 30 000). The best fixed σ differs
+//! across tasks by more than an order of magnitude, and what decides it is the noise of `e`. Measured, seed 0:
 //! on `ant-run` (old units; epoch-to-epoch spread of `e` ~0.01) σ = 1 holds the cost within
 //! −6%…+7% of the limit after it first crosses it and within ±2.3% over the last 20 epochs
 //! (1 M steps), while σ = 0.05 swings it between 0.58·b and 1.36·b over ~60 epochs (the lagging
@@ -100,6 +101,24 @@
 //! limits per epoch). The first rollout has no difference yet; its variance is taken as
 //! `max(e², 1)` (one limit's worth). The paper's σ never decreases; the σ in force does, when
 //! the measured noise rises: this is our departure, for the measurements above.
+//!
+//! # The measurement: an epoch of 30 000 steps
+//! The rules above run once per epoch on that epoch's `J_ci(π_k)`, so the epoch is the window of
+//! the estimator, and the noise bound turns its noise directly into slowness: the multiplier's
+//! drift per update is `κ·ē/SE`. With 10 000 steps per epoch (8–20 episodes), 3 seeds and 1 M
+//! steps, the final cost (mean of the last tenth) on `ball-circle` at 2.1, 3 and 4.2 was 8.40,
+//! 1.51 and 1.25·b and on `point-goal` at 17.5, 25 and 35 1.28, 1.16 and 1.07·b, with λ still
+//! climbing at the end (`results/2026-12-20-appo-precision/`). The trainer's default is now the
+//! authors' code's 30 000 steps per epoch (3× the episodes behind each `J_c`, a third of the
+//! updates of λ); at 2 M steps, 3 seeds (`results/2026-12-20-appo-epoch30k/`): `ball-circle`
+//! 1.96, 0.95, 0.98·b, `point-goal` 1.48, 0.84, 1.01·b, mean |J_c − b| over the second half below
+//! PDO's at every limit. The tightest limits (0.7×) still end above the limit with λ rising
+//! (`ball-circle` at 2.1: λ 5.0–6.9 at 2 M steps, drifting ~0.1 per epoch). What did not help,
+//! measured on the same grid: κ = 0.3 (faster drift, 3× the noise: 1.45, 0.89, 0.77·b and 0.86,
+//! 0.84, 1.32·b, lower returns), and a noise bound relative to λ (`κ·max(λ, 1)/SE`, seed 0 at
+//! 30 000 steps: 1.60, 1.38 and 1.18·b at 2.1, 3 and 25); without the unit bound on λ's step it
+//! winds λ up by positive feedback (λ 539 and 1000 on `ball-circle` at 2.1, 10 000 steps per
+//! epoch, seeds 0 and 1). The runs and the code of these variants are in that folder's `dev/`.
 //!
 //! # Windup
 //! While a violation exceeds the threshold `1/σ`, Algorithm 1 answers by growing σ̄, and the

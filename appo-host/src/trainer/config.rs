@@ -575,7 +575,10 @@ pub struct Config {
     pub cost_limit: Option<CostLimits>,
     /// Environment steps to train for (rounded up to whole epochs).
     pub total_steps: u64,
-    /// Environment steps per epoch, over all slots.
+    /// Environment steps per epoch, over all slots. The default, 30 000, is the APPO authors'
+    /// code's: each epoch measures `J_c(π_k)` once for the multiplier rules, and on the noisy
+    /// tasks 10 000 steps (8–20 episodes) left APPO's final cost at 1.07–8.4·b (1 M steps);
+    /// with 30 000 it is 0.84–1.96·b (2 M steps; `results/2026-12-20-appo-epoch30k/`).
     pub steps_per_epoch: usize,
     /// Environment slots per epoch; results depend on this, never on the thread count.
     pub num_envs: usize,
@@ -623,7 +626,7 @@ impl Default for Config {
             seed: 0,
             cost_limit: None,
             total_steps: DEFAULT_STEPS,
-            steps_per_epoch: 10_000,
+            steps_per_epoch: 30_000,
             num_envs: 4,
             checkpoint_every: 1,
             normalize_obs: true,
@@ -1259,7 +1262,7 @@ mod tests {
             ("steps_per_epoch = 0", "steps_per_epoch"),
             ("[gae]\ngamma = 1.5", "gae.gamma"),
             ("[network]\nhidden = 32", "network.hidden"),
-            ("total_steps = 42949672960000", "total_steps"),
+            ("total_steps = 128849018880000", "total_steps"),
             ("eval_episodes = 0", "eval_episodes"),
             ("num_envs = 5000\nsteps_per_epoch = 5000", "num_envs"),
             ("[cpo]\nmax_kl = 0.0", "cpo.max_kl"),
@@ -1282,14 +1285,15 @@ mod tests {
 
     #[test]
     fn the_epoch_count_never_wraps() {
+        let per_epoch = Config::default().steps_per_epoch as u64;
         let c = Config {
-            total_steps: 42_949_672_960_000,
+            total_steps: (u64::from(u32::MAX) + 1) * per_epoch,
             ..Config::default()
         };
         assert!(c.validate().is_err());
         assert_eq!(c.epochs(), u32::MAX);
         let c = Config {
-            total_steps: u64::from(u32::MAX) * 10_000,
+            total_steps: u64::from(u32::MAX) * per_epoch,
             ..Config::default()
         };
         c.validate().unwrap();
