@@ -22,7 +22,10 @@
 
 use std::marker::PhantomData;
 
-use appo_core::nn::{AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, Tile};
+use appo_core::nn::{AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, TILE, Tile};
+
+#[cfg(target_arch = "x86_64")]
+mod transpose;
 
 /// `c + a·b` rounded once by `f32::mul_add` (see the module doc).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -124,10 +127,12 @@ impl<A: MulAdd> Default for Detected<A> {
 }
 
 /// The kernels compiled with `#[target_feature(enable = $features)]`, one function each (not
-/// inlined into each other, so that each loop nest is vectorised on its own).
+/// inlined into each other, so that each loop nest is vectorised on its own), with the dense
+/// kernels' rows per block `$block`: as many independent accumulators as the unit's registers
+/// hold (a block's rows are independent sums, so this changes no bit).
 #[cfg(target_arch = "x86_64")]
 macro_rules! compiled_for {
-    ($name:ident, $features:literal) => {
+    ($name:ident, $features:literal, $block:literal, $transpose:path, $from_samples:path) => {
         mod $name {
             use super::*;
 
@@ -137,7 +142,7 @@ macro_rules! compiled_for {
                 x: &Tile<I>,
                 y: &mut Tile<O>,
             ) {
-                layer.forward_tile::<A>(x, y);
+                layer.forward_tile_by::<A, $block>(x, y);
             }
 
             #[target_feature(enable = $features)]
@@ -147,7 +152,14 @@ macro_rules! compiled_for {
                 n: usize,
                 grad: &mut Dense<I, O>,
             ) {
-                Dense::backward_params::<A>(x, dy, n, grad);
+                let mut xs = [[0.0f32; I]; TILE];
+                // SAFETY: this copy runs only where its features (which include the
+                // transposition's) were detected.
+                #[allow(unused_unsafe)]
+                unsafe {
+                    $transpose(x, &mut xs)
+                };
+                Dense::backward_params_sample_major_by::<A, $block>(&xs, dy, n, grad);
             }
 
             #[target_feature(enable = $features)]
@@ -156,7 +168,7 @@ macro_rules! compiled_for {
                 dy: &Tile<O>,
                 dx: &mut Tile<I>,
             ) {
-                layer.backward_input::<A>(dy, dx);
+                layer.backward_input_by::<A, $block>(dy, dx);
             }
 
             #[target_feature(enable = $features)]
@@ -170,6 +182,18 @@ macro_rules! compiled_for {
             }
 
             #[target_feature(enable = $features)]
+            pub(super) fn tile_from_samples<const F: usize>(
+                rows: &[[f32; F]; TILE],
+                x: &mut Tile<F>,
+            ) {
+                // SAFETY: as for the transposition above.
+                #[allow(unused_unsafe)]
+                unsafe {
+                    $from_samples(rows, x)
+                };
+            }
+
+            #[target_feature(enable = $features)]
             pub(super) fn adam(
                 step: &AdamStep,
                 p: &mut [f32],
@@ -177,16 +201,29 @@ macro_rules! compiled_for {
                 m: &mut [f32],
                 v: &mut [f32],
             ) {
-                step.apply(p, g, m, v);
+                // The CPU's correctly rounded square root: the bits of the core's software one.
+                step.apply_with(p, g, m, v, f32::sqrt);
             }
         }
     };
 }
 
 #[cfg(target_arch = "x86_64")]
-compiled_for!(avx2, "avx2,fma");
+compiled_for!(
+    avx2,
+    "avx2,fma",
+    4,
+    appo_core::nn::transpose,
+    appo_core::nn::tile_from_samples
+);
 #[cfg(target_arch = "x86_64")]
-compiled_for!(avx512, "avx512f,avx2,fma");
+compiled_for!(
+    avx512,
+    "avx512f,avx2,fma",
+    4,
+    super::transpose::transpose_avx512,
+    super::transpose::tile_from_samples_avx512
+);
 
 /// Calls `$kernel` of the copy for `$self.level` with `$args`; the baseline is the core's
 /// [`Portable`] copy.
@@ -239,6 +276,10 @@ impl<A: MulAdd> Kernels for Detected<A> {
 
     fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>) {
         dispatch!(self, tanh_backward::<F>, h, d)
+    }
+
+    fn tile_from_samples<const F: usize>(&self, rows: &[[f32; F]; TILE], x: &mut Tile<F>) {
+        dispatch!(self, tile_from_samples::<F>, rows, x)
     }
 
     fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {

@@ -89,6 +89,19 @@ impl<P: Parameters> Adam<P> {
     /// `√(1−β2^t)`; multiplying by its reciprocal saves a division per parameter), each tensor
     /// by `kernels` ([`AdamStep::apply`]; the same bits on every implementation).
     pub fn step_with<K: Kernels>(&mut self, kernels: &K, params: &mut P, grad: &P) {
+        self.step_scaled_with(kernels, params, grad, 1.0);
+    }
+
+    /// [`Adam::step_with`] on the gradient `grad_scale · grad`, each value scaled as Adam reads
+    /// it: the same bits as scaling `grad` in place first (a gradient-norm clip) and then
+    /// stepping, one pass over the gradient fewer. A scale of 1 leaves every value as it is.
+    pub fn step_scaled_with<K: Kernels>(
+        &mut self,
+        kernels: &K,
+        params: &mut P,
+        grad: &P,
+        grad_scale: f32,
+    ) {
         self.step += 1;
         let AdamConfig {
             lr,
@@ -104,6 +117,7 @@ impl<P: Parameters> Adam<P> {
             eps,
             step_size: lr / bias1,
             inv_bias2_sqrt: 1.0 / math::sqrt(bias2),
+            grad_scale,
         };
         P::zip4(params, grad, &mut self.m, &mut self.v, &mut |p, g, m, v| {
             kernels.adam(&step, p, g, m, v);
@@ -121,26 +135,46 @@ pub struct AdamStep {
     step_size: f32,
     /// `1 / √(1 − β2^t)`.
     inv_bias2_sqrt: f32,
+    /// What each gradient value is multiplied by before use (the clip's factor, or 1).
+    grad_scale: f32,
 }
 
 impl AdamStep {
-    /// The step on matching tensors: parameters `p`, gradient `g`, moments `m` and `v`.
+    /// The step on matching tensors: parameters `p`, gradient `g`, moments `m` and `v`, with
+    /// [`math::sqrt`].
     #[inline(always)]
     pub fn apply(&self, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
+        self.apply_with(p, g, m, v, math::sqrt);
+    }
+
+    /// [`AdamStep::apply`] with the square root `sqrt`, which must be IEEE-754's correctly
+    /// rounded one (as [`math::sqrt`] is) for the same bits: a host passes its CPU's
+    /// instruction (`f32::sqrt`, a vector `vsqrtps` across the values), which costs a fraction
+    /// of the software form.
+    #[inline(always)]
+    pub fn apply_with(
+        &self,
+        p: &mut [f32],
+        g: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+        sqrt: impl Fn(f32) -> f32,
+    ) {
         let Self {
             beta1,
             beta2,
             eps,
             step_size,
             inv_bias2_sqrt,
+            grad_scale,
         } = *self;
         let n = p.len().min(g.len()).min(m.len()).min(v.len());
         let (p, g, m, v) = (&mut p[..n], &g[..n], &mut m[..n], &mut v[..n]);
         for i in 0..n {
-            let gi = g[i];
+            let gi = g[i] * grad_scale;
             m[i] = flush_tiny(beta1 * m[i] + (1.0 - beta1) * gi);
             v[i] = flush_tiny(beta2 * v[i] + (1.0 - beta2) * gi * gi);
-            let denom = math::sqrt(v[i]) * inv_bias2_sqrt + eps;
+            let denom = sqrt(v[i]) * inv_bias2_sqrt + eps;
             let updated = p[i] - step_size * m[i] / denom;
             p[i] = if updated.abs() < PARAM_FLUSH {
                 0.0

@@ -7,13 +7,17 @@
 
 use super::{MulAdd, Separate, TILE, Tile};
 
-/// Outputs (forward) or inputs (backward) that share one pass over the other dimension: eight
-/// independent accumulators per loaded row, enough to cover a fused multiply-add's latency
-/// (4 cycles) on two vector units.
-const BLOCK: usize = 4;
+/// Outputs (forward), inputs (input gradient) or weight rows (weight gradient) that share one
+/// pass over the other dimension in the `*_by` kernels' default blocking: four rows of
+/// independent accumulators. A host's copy compiled for a wider vector unit passes more (enough
+/// to cover a fused multiply-add's latency on its registers); the blocking never changes the
+/// order of any sum, so every block size gives the same bits.
+pub const BLOCK: usize = 4;
 
-/// Weight-gradient rows that share one pass over a tile's inputs.
-const GRAD_ROWS: usize = 2;
+/// Inputs of one weight-gradient block: one 512-bit vector of `f32`, and the side of the
+/// blocks [`transpose`] moves (a tile's samples).
+const CHUNK: usize = 16;
+const _: () = assert!(CHUNK == TILE);
 
 /// A dense layer from `I` inputs to `O` outputs. `weight[o][k]` multiplies input `k` for output
 /// `o`; the layout is row-major (out × in), as in PyTorch's `nn.Linear`.
@@ -79,13 +83,20 @@ impl<const I: usize, const O: usize> Dense<I, O> {
     }
 
     /// A tile of samples; each sample gets exactly the operations of [`Dense::forward_with`].
-    /// Outputs go [`BLOCK`] at a time, each loaded input row feeding that many accumulators.
+    /// [`Dense::forward_tile_by`] with the default [`BLOCK`].
     #[inline(always)]
     pub fn forward_tile<A: MulAdd>(&self, x: &Tile<I>, y: &mut Tile<O>) {
+        self.forward_tile_by::<A, BLOCK>(x, y);
+    }
+
+    /// [`Dense::forward_tile`], outputs `R` at a time, each loaded input row feeding that many
+    /// accumulators.
+    #[inline(always)]
+    pub fn forward_tile_by<A: MulAdd, const R: usize>(&self, x: &Tile<I>, y: &mut Tile<O>) {
         let mut o = 0;
-        while o + BLOCK <= O {
-            self.forward_rows::<A, BLOCK>(x, o, y);
-            o += BLOCK;
+        while o + R <= O {
+            self.forward_rows::<A, R>(x, o, y);
+            o += R;
         }
         while o < O {
             self.forward_rows::<A, 1>(x, o, y);
@@ -93,7 +104,7 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         }
     }
 
-    /// Outputs `o..o + R` of [`Dense::forward_tile`].
+    /// Outputs `o..o + R` of [`Dense::forward_tile_by`].
     #[inline(always)]
     fn forward_rows<A: MulAdd, const R: usize>(&self, x: &Tile<I>, o: usize, y: &mut Tile<O>) {
         let mut acc = [[0.0f32; TILE]; R];
@@ -114,35 +125,50 @@ impl<const I: usize, const O: usize> Dense<I, O> {
 
     /// Accumulates parameter gradients of the first `n` samples of a tile:
     /// `gW[o][k] += Σ_t dy[o][t]·x[k][t]`, `gb[o] += Σ_t dy[o][t]`, samples in order.
+    /// [`Dense::backward_params_by`] with the default [`BLOCK`].
     #[inline(always)]
     pub fn backward_params<A: MulAdd>(x: &Tile<I>, dy: &Tile<O>, n: usize, grad: &mut Self) {
-        let n = n.min(TILE);
-        // Sample-major copy of the inputs, so the inner loop runs across weights of one row.
+        Self::backward_params_by::<A, BLOCK>(x, dy, n, grad);
+    }
+
+    /// [`Dense::backward_params`] in blocks of `R` weight rows × [`CHUNK`] inputs, each block's
+    /// accumulators kept in registers over the samples. With `I` not a multiple of [`CHUNK`]
+    /// the last block of a row overlaps the one before and stores only its new inputs.
+    #[inline(always)]
+    pub fn backward_params_by<A: MulAdd, const R: usize>(
+        x: &Tile<I>,
+        dy: &Tile<O>,
+        n: usize,
+        grad: &mut Self,
+    ) {
+        // Sample-major copy of the inputs, so a block's loads run across inputs of one sample.
         let mut xs = [[0.0f32; I]; TILE];
-        for k in 0..I {
-            for t in 0..n {
-                xs[t][k] = x[k][t];
-            }
-        }
+        transpose(x, &mut xs);
+        Self::backward_params_sample_major_by::<A, R>(&xs, dy, n, grad);
+    }
+
+    /// [`Dense::backward_params_by`] from the inputs made sample-major (`xs[t][k] = x[k][t]`,
+    /// [`transpose`]'s result, which a host may compute with its own shuffles).
+    #[inline(always)]
+    pub fn backward_params_sample_major_by<A: MulAdd, const R: usize>(
+        xs: &[[f32; I]; TILE],
+        dy: &Tile<O>,
+        n: usize,
+        grad: &mut Self,
+    ) {
+        let n = n.min(TILE);
         let mut o = 0;
-        while o + GRAD_ROWS <= O {
-            Self::grad_rows::<A, GRAD_ROWS>(&xs, dy, n, o, grad);
-            o += GRAD_ROWS;
+        while o + R <= O {
+            Self::grad_rows::<A, R>(xs, dy, n, o, grad);
+            o += R;
         }
         while o < O {
-            Self::grad_rows::<A, 1>(&xs, dy, n, o, grad);
+            Self::grad_rows::<A, 1>(xs, dy, n, o, grad);
             o += 1;
-        }
-        for o in 0..O {
-            let mut bias = grad.bias[o];
-            for t in 0..n {
-                bias += dy[o][t];
-            }
-            grad.bias[o] = bias;
         }
     }
 
-    /// Weight-gradient rows `o..o + R` of [`Dense::backward_params`].
+    /// Weight-gradient rows `o..o + R` and their biases, of [`Dense::backward_params_by`].
     #[inline(always)]
     fn grad_rows<A: MulAdd, const R: usize>(
         xs: &[[f32; I]; TILE],
@@ -151,27 +177,74 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         o: usize,
         grad: &mut Self,
     ) {
-        let mut rows = [[0.0f32; I]; R];
-        rows.copy_from_slice(&grad.weight[o..o + R]);
+        if I < CHUNK {
+            for k in 0..I {
+                Self::grad_block::<A, R, 1>(xs, dy, n, o, k, 0, grad);
+            }
+        } else {
+            let mut k = 0;
+            while k + CHUNK <= I {
+                Self::grad_block::<A, R, CHUNK>(xs, dy, n, o, k, 0, grad);
+                k += CHUNK;
+            }
+            if k < I {
+                Self::grad_block::<A, R, CHUNK>(xs, dy, n, o, I - CHUNK, k - (I - CHUNK), grad);
+            }
+        }
+        for b in 0..R {
+            let mut bias = grad.bias[o + b];
+            for &d in &dy[o + b][..n] {
+                bias += d;
+            }
+            grad.bias[o + b] = bias;
+        }
+    }
+
+    /// Weight gradients of rows `o..o + R`, inputs `k..k + W`, storing inputs from `k + keep`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn grad_block<A: MulAdd, const R: usize, const W: usize>(
+        xs: &[[f32; I]; TILE],
+        dy: &Tile<O>,
+        n: usize,
+        o: usize,
+        k: usize,
+        keep: usize,
+        grad: &mut Self,
+    ) {
+        let mut acc = [[0.0f32; W]; R];
+        for b in 0..R {
+            acc[b].copy_from_slice(&grad.weight[o + b][k..k + W]);
+        }
         for (t, xt) in xs.iter().enumerate().take(n) {
+            let xt = &xt[k..k + W];
             for b in 0..R {
                 let d = dy[o + b][t];
-                for k in 0..I {
-                    rows[b][k] = A::mul_add(d, xt[k], rows[b][k]);
+                for j in 0..W {
+                    acc[b][j] = A::mul_add(d, xt[j], acc[b][j]);
                 }
             }
         }
-        grad.weight[o..o + R].copy_from_slice(&rows);
+        for b in 0..R {
+            grad.weight[o + b][k + keep..k + W].copy_from_slice(&acc[b][keep..]);
+        }
     }
 
     /// Gradient with respect to the inputs: `dx[k][t] = Σ_o W[o][k]·dy[o][t]`, in `o` order.
-    /// Inputs go [`BLOCK`] at a time so each loaded `dy` row feeds that many accumulators.
+    /// [`Dense::backward_input_by`] with the default [`BLOCK`].
     #[inline(always)]
     pub fn backward_input<A: MulAdd>(&self, dy: &Tile<O>, dx: &mut Tile<I>) {
+        self.backward_input_by::<A, BLOCK>(dy, dx);
+    }
+
+    /// [`Dense::backward_input`], inputs `R` at a time so each loaded `dy` row feeds that many
+    /// accumulators.
+    #[inline(always)]
+    pub fn backward_input_by<A: MulAdd, const R: usize>(&self, dy: &Tile<O>, dx: &mut Tile<I>) {
         let mut k = 0;
-        while k + BLOCK <= I {
-            self.input_rows::<A, BLOCK>(dy, k, dx);
-            k += BLOCK;
+        while k + R <= I {
+            self.input_rows::<A, R>(dy, k, dx);
+            k += R;
         }
         while k < I {
             self.input_rows::<A, 1>(dy, k, dx);
@@ -179,7 +252,7 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         }
     }
 
-    /// Inputs `k..k + R` of [`Dense::backward_input`].
+    /// Inputs `k..k + R` of [`Dense::backward_input_by`].
     #[inline(always)]
     fn input_rows<A: MulAdd, const R: usize>(&self, dy: &Tile<O>, k: usize, dx: &mut Tile<I>) {
         let mut acc = [[0.0f32; TILE]; R];
@@ -194,5 +267,75 @@ impl<const I: usize, const O: usize> Dense<I, O> {
             }
         }
         dx[k..k + R].copy_from_slice(&acc);
+    }
+}
+
+/// `xs[t][k] = x[k][t]`: a feature-major tile made sample-major, in blocks of 16 × 16 (a last
+/// block that would run past `F` overlaps the one before; fewer than 16 features go one by one).
+#[inline(always)]
+pub fn transpose<const F: usize>(x: &Tile<F>, xs: &mut [[f32; F]; TILE]) {
+    if F < CHUNK {
+        for k in 0..F {
+            for t in 0..TILE {
+                xs[t][k] = x[k][t];
+            }
+        }
+        return;
+    }
+    let mut k = 0;
+    while k < F {
+        let k0 = k.min(F - CHUNK);
+        let mut block = [[0.0f32; TILE]; CHUNK];
+        block.copy_from_slice(&x[k0..k0 + CHUNK]);
+        transpose_block(&mut block);
+        for t in 0..TILE {
+            xs[t][k0..k0 + CHUNK].copy_from_slice(&block[t]);
+        }
+        k = k0 + CHUNK;
+    }
+}
+
+/// `x[k][t] = xs[t][k]`: sample-major rows made a feature-major tile, [`transpose`] undone,
+/// in the same blocks.
+#[inline(always)]
+pub fn tile_from_samples<const F: usize>(xs: &[[f32; F]; TILE], x: &mut Tile<F>) {
+    if F < CHUNK {
+        for k in 0..F {
+            for t in 0..TILE {
+                x[k][t] = xs[t][k];
+            }
+        }
+        return;
+    }
+    let mut k = 0;
+    while k < F {
+        let k0 = k.min(F - CHUNK);
+        let mut block = [[0.0f32; CHUNK]; TILE];
+        for (row, xt) in block.iter_mut().zip(xs) {
+            row.copy_from_slice(&xt[k0..k0 + CHUNK]);
+        }
+        transpose_block(&mut block);
+        x[k0..k0 + CHUNK].copy_from_slice(&block);
+        k = k0 + CHUNK;
+    }
+}
+
+/// Transposes a 16 × 16 block in place: at each scale `s` (8, 4, 2, 1) every `s × s`
+/// off-diagonal sub-block trades places with its mirror, which leaves the transpose. Each step
+/// is a fixed shuffle of two rows, which a vector unit does in registers.
+#[inline(always)]
+fn transpose_block(b: &mut [[f32; TILE]; CHUNK]) {
+    for s in [8, 4, 2, 1] {
+        for i in 0..CHUNK {
+            if i & s == 0 {
+                let (lo, hi) = (b[i], b[i + s]);
+                for j in 0..TILE {
+                    if j & s != 0 {
+                        b[i][j] = hi[j - s];
+                        b[i + s][j - s] = lo[j];
+                    }
+                }
+            }
+        }
     }
 }

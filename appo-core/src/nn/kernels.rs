@@ -13,7 +13,7 @@ use core::marker::PhantomData;
 
 use super::adam::AdamStep;
 use super::mlp::{tanh_backward, tanh_in_place};
-use super::{Dense, MulAdd, Separate, Tile};
+use super::{Dense, MulAdd, Separate, TILE, Tile, tile_from_samples};
 
 /// The kernels the networks and Adam call.
 pub trait Kernels: Sync {
@@ -47,6 +47,9 @@ pub trait Kernels: Sync {
 
     /// `d ← d ⊙ (1 − h²)`, tanh's derivative through its output `h`.
     fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>);
+
+    /// [`tile_from_samples`]: sample-major rows into a feature-major tile.
+    fn tile_from_samples<const F: usize>(&self, rows: &[[f32; F]; TILE], x: &mut Tile<F>);
 
     /// [`AdamStep::apply`] on matching tensors.
     fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]);
@@ -120,6 +123,11 @@ impl<A: MulAdd> Kernels for Portable<A> {
     #[inline(always)]
     fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>) {
         tanh_backward(h, d);
+    }
+
+    #[inline(always)]
+    fn tile_from_samples<const F: usize>(&self, rows: &[[f32; F]; TILE], x: &mut Tile<F>) {
+        tile_from_samples(rows, x);
     }
 
     #[inline(always)]

@@ -20,12 +20,12 @@ mod params;
 pub mod vector;
 
 pub use adam::{Adam, AdamConfig, AdamStep};
-pub use dense::Dense;
+pub use dense::{Dense, tile_from_samples, transpose};
 pub use init::Init;
 pub use kernels::{Kernels, PORTABLE, Portable};
 pub use mlp::{Mlp, MlpCache};
 pub use mul_add::{Fused, MulAdd, Separate};
-pub use params::{Parameters, Scalars, Zip4, clip_grad_norm, grad_norm};
+pub use params::{Parameters, Scalars, Zip4, clip_factor, clip_grad_norm, grad_norm};
 
 /// Samples per tile of batched computation.
 pub const TILE: usize = 16;

@@ -154,9 +154,16 @@ pub fn grad_norm<P: Parameters>(grad: &P) -> f32 {
 /// `max_norm / (norm + 1e-6)` when that is below one). Returns the norm before clipping.
 pub fn clip_grad_norm<P: Parameters>(grad: &mut P, max_norm: f32) -> f32 {
     let norm = grad_norm(grad);
-    let factor = max_norm / (norm + 1e-6);
+    let factor = clip_factor(norm, max_norm);
     if factor < 1.0 {
         grad.visit_mut(&mut |s| s.iter_mut().for_each(|g| *g *= factor));
     }
     norm
+}
+
+/// What [`clip_grad_norm`] multiplies a gradient of norm `norm` by: `max_norm / (norm + 1e-6)`
+/// when that is below one, else exactly 1 (which leaves every value as it is).
+pub fn clip_factor(norm: f32, max_norm: f32) -> f32 {
+    let factor = max_norm / (norm + 1e-6);
+    if factor < 1.0 { factor } else { 1.0 }
 }

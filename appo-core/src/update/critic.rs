@@ -2,7 +2,9 @@
 //! backward pass, a clipped Adam step that skips non-finite gradients.
 
 use super::UpdateConfig;
-use crate::nn::{Adam, Kernels, Mlp, MlpCache, PORTABLE, Parameters, TILE, Tile, clip_grad_norm};
+use crate::nn::{
+    Adam, Kernels, Mlp, MlpCache, PORTABLE, Parameters, TILE, Tile, clip_factor, grad_norm,
+};
 use crate::rollout::Sample;
 
 /// One Adam step of a critic on the MSE to `target`, plus `critic_l2·‖θ‖²`.
@@ -96,19 +98,21 @@ pub(super) fn critic_gradient_with<
     loss / n
 }
 
-/// Clips and applies a gradient unless it is not finite.
+/// Clips and applies a gradient unless it is not finite: the bits of
+/// [`crate::nn::clip_grad_norm`] then [`Adam::step_with`], with the clip's scaling done as Adam
+/// reads each value (`grad` itself is left unscaled).
 pub(super) fn finite_step<K: Kernels, P: Parameters>(
     kernels: &K,
     params: &mut P,
     opt: &mut Adam<P>,
-    grad: &mut P,
+    grad: &P,
     max_norm: f32,
 ) -> bool {
-    let norm = clip_grad_norm(grad, max_norm);
+    let norm = grad_norm(grad);
     if !norm.is_finite() {
         return false;
     }
-    opt.step_with(kernels, params, grad);
+    opt.step_scaled_with(kernels, params, grad, clip_factor(norm, max_norm));
     true
 }
 

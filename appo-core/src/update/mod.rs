@@ -45,7 +45,7 @@ use crate::rollout::Sample;
 use config::check_config;
 use critic::Critics;
 use policy::ProximalActor;
-use workspace::check_workspace;
+use workspace::{check_workspace, gather_with};
 
 /// What one update did.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -322,7 +322,7 @@ fn epochs<
             let order = &batches.order[start..end];
             start = end;
             for (chunk, x) in order.chunks(TILE).zip(batches.inputs.iter_mut()) {
-                gather(samples, chunk, x);
+                gather_with(kernels, samples, chunk, x);
             }
             let inputs = &*batches.inputs;
             let (critic, policy) = match actor.as_mut() {

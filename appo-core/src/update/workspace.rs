@@ -4,7 +4,7 @@
 //! vectors ([`TrustRegionWork`]; [`TrustRegionStorage`] on devices).
 
 use super::UpdateError;
-use crate::nn::{Mlp, MlpCache, Parameters, TILE, Tile};
+use crate::nn::{Kernels, Mlp, MlpCache, PORTABLE, Parameters, TILE, Tile};
 use crate::objective::{SampleGrad, SampleTerms};
 use crate::policy::GaussianPolicy;
 use crate::rollout::Sample;
@@ -318,16 +318,23 @@ pub fn gather<const OBS: usize, const ACT: usize, const M: usize>(
     order: &[u32],
     x: &mut [[f32; TILE]; OBS],
 ) {
+    gather_with(&PORTABLE, samples, order, x);
+}
+
+/// [`gather`], the observations copied sample-major and turned feature-major by `kernels`
+/// ([`Kernels::tile_from_samples`]: pure data movement, the same values on every copy).
+pub fn gather_with<K: Kernels, const OBS: usize, const ACT: usize, const M: usize>(
+    kernels: &K,
+    samples: &[Sample<OBS, ACT, M>],
+    order: &[u32],
+    x: &mut [[f32; TILE]; OBS],
+) {
     let n = order.len().min(TILE);
-    for (t, &idx) in order[..n].iter().enumerate() {
-        let obs = &samples[idx as usize].obs;
-        for k in 0..OBS {
-            x[k][t] = obs[k];
-        }
+    let mut rows = [[0.0f32; OBS]; TILE];
+    for (row, &idx) in rows.iter_mut().zip(&order[..n]) {
+        *row = samples[idx as usize].obs;
     }
-    for row in x.iter_mut() {
-        row[n..].fill(0.0);
-    }
+    kernels.tile_from_samples(&rows, x);
 }
 
 /// `Vec`-backed storage for a [`Workspace`] whose sizes are known only at run time (a host's
