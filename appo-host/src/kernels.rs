@@ -220,7 +220,7 @@ compiled_for!(
 compiled_for!(
     avx512,
     "avx512f,avx2,fma",
-    4,
+    8,
     super::transpose::transpose_avx512,
     super::transpose::tile_from_samples_avx512
 );

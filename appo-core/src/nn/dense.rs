@@ -113,10 +113,11 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         }
         for k in 0..I {
             let xk = &x[k];
-            for b in 0..R {
-                let w = self.weight[o + b][k];
-                for t in 0..TILE {
-                    acc[b][t] = A::mul_add(w, xk[t], acc[b][t]);
+            let w: [f32; R] = core::array::from_fn(|b| self.weight[o + b][k]);
+            // Rows innermost: the samples are what vectorises (across rows would need gathers).
+            for t in 0..TILE {
+                for b in 0..R {
+                    acc[b][t] = A::mul_add(w[b], xk[t], acc[b][t]);
                 }
             }
         }
@@ -218,10 +219,11 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         }
         for (t, xt) in xs.iter().enumerate().take(n) {
             let xt = &xt[k..k + W];
-            for b in 0..R {
-                let d = dy[o + b][t];
-                for j in 0..W {
-                    acc[b][j] = A::mul_add(d, xt[j], acc[b][j]);
+            let d: [f32; R] = core::array::from_fn(|b| dy[o + b][t]);
+            // Rows innermost: the inputs are what vectorises (across rows would need gathers).
+            for j in 0..W {
+                for b in 0..R {
+                    acc[b][j] = A::mul_add(d[b], xt[j], acc[b][j]);
                 }
             }
         }
@@ -258,11 +260,11 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         let mut acc = [[0.0f32; TILE]; R];
         for o in 0..O {
             let d = &dy[o];
-            let w = &self.weight[o];
-            for b in 0..R {
-                let wb = w[k + b];
-                for t in 0..TILE {
-                    acc[b][t] = A::mul_add(wb, d[t], acc[b][t]);
+            let w: [f32; R] = core::array::from_fn(|b| self.weight[o][k + b]);
+            // Rows innermost, as in `forward_rows`.
+            for t in 0..TILE {
+                for b in 0..R {
+                    acc[b][t] = A::mul_add(w[b], d[t], acc[b][t]);
                 }
             }
         }
