@@ -22,7 +22,7 @@
 
 use std::marker::PhantomData;
 
-use appo_core::nn::{AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, TILE, Tile};
+use appo_core::nn::{AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, TILE, Tile, vector};
 
 #[cfg(target_arch = "x86_64")]
 mod transpose;
@@ -183,7 +183,7 @@ macro_rules! compiled_for {
 
             #[target_feature(enable = $features)]
             pub(super) fn tile_from_samples<const F: usize>(
-                rows: &[[f32; F]; TILE],
+                rows: &[&[f32; F]; TILE],
                 x: &mut Tile<F>,
             ) {
                 // SAFETY: as for the transposition above.
@@ -191,6 +191,11 @@ macro_rules! compiled_for {
                 unsafe {
                     $from_samples(rows, x)
                 };
+            }
+
+            #[target_feature(enable = $features)]
+            pub(super) fn dot_lanes(lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]) {
+                vector::dot_lanes(lanes, x, y);
             }
 
             #[target_feature(enable = $features)]
@@ -278,8 +283,12 @@ impl<A: MulAdd> Kernels for Detected<A> {
         dispatch!(self, tanh_backward::<F>, h, d)
     }
 
-    fn tile_from_samples<const F: usize>(&self, rows: &[[f32; F]; TILE], x: &mut Tile<F>) {
+    fn tile_from_samples<const F: usize>(&self, rows: &[&[f32; F]; TILE], x: &mut Tile<F>) {
         dispatch!(self, tile_from_samples::<F>, rows, x)
+    }
+
+    fn dot_lanes(&self, lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]) {
+        dispatch!(self, dot_lanes, lanes, x, y)
     }
 
     fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {

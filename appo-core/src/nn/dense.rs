@@ -297,10 +297,10 @@ pub fn transpose<const F: usize>(x: &Tile<F>, xs: &mut [[f32; F]; TILE]) {
     }
 }
 
-/// `x[k][t] = xs[t][k]`: sample-major rows made a feature-major tile, [`transpose`] undone,
-/// in the same blocks.
+/// `x[k][t] = xs[t][k]`: a tile's samples, given row by row, made a feature-major tile
+/// ([`transpose`] undone, in the same blocks).
 #[inline(always)]
-pub fn tile_from_samples<const F: usize>(xs: &[[f32; F]; TILE], x: &mut Tile<F>) {
+pub fn tile_from_samples<const F: usize>(xs: &[&[f32; F]; TILE], x: &mut Tile<F>) {
     if F < CHUNK {
         for k in 0..F {
             for t in 0..TILE {

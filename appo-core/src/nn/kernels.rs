@@ -13,7 +13,7 @@ use core::marker::PhantomData;
 
 use super::adam::AdamStep;
 use super::mlp::{tanh_backward, tanh_in_place};
-use super::{Dense, MulAdd, Separate, TILE, Tile, tile_from_samples};
+use super::{Dense, MulAdd, Separate, TILE, Tile, tile_from_samples, vector};
 
 /// The kernels the networks and Adam call.
 pub trait Kernels: Sync {
@@ -49,7 +49,10 @@ pub trait Kernels: Sync {
     fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>);
 
     /// [`tile_from_samples`]: sample-major rows into a feature-major tile.
-    fn tile_from_samples<const F: usize>(&self, rows: &[[f32; F]; TILE], x: &mut Tile<F>);
+    fn tile_from_samples<const F: usize>(&self, rows: &[&[f32; F]; TILE], x: &mut Tile<F>);
+
+    /// [`vector::dot_lanes`]: one tensor's partial sums of a dot product.
+    fn dot_lanes(&self, lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]);
 
     /// [`AdamStep::apply`] on matching tensors.
     fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]);
@@ -126,8 +129,13 @@ impl<A: MulAdd> Kernels for Portable<A> {
     }
 
     #[inline(always)]
-    fn tile_from_samples<const F: usize>(&self, rows: &[[f32; F]; TILE], x: &mut Tile<F>) {
+    fn tile_from_samples<const F: usize>(&self, rows: &[&[f32; F]; TILE], x: &mut Tile<F>) {
         tile_from_samples(rows, x);
+    }
+
+    #[inline(always)]
+    fn dot_lanes(&self, lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]) {
+        vector::dot_lanes(lanes, x, y);
     }
 
     #[inline(always)]

@@ -25,7 +25,9 @@ pub use init::Init;
 pub use kernels::{Kernels, PORTABLE, Portable};
 pub use mlp::{Mlp, MlpCache};
 pub use mul_add::{Fused, MulAdd, Separate};
-pub use params::{Parameters, Scalars, Zip4, clip_factor, clip_grad_norm, grad_norm};
+pub use params::{
+    Parameters, Scalars, Zip4, clip_factor, clip_grad_norm, grad_norm, grad_norm_with,
+};
 
 /// Samples per tile of batched computation.
 pub const TILE: usize = 16;

@@ -147,7 +147,12 @@ impl<const N: usize> Parameters for Scalars<N> {
 /// [`super::vector::dot`] (16 lanes by index, tensors in visit order, lanes last), which
 /// vectorises on the host and is computed the same way, one value at a time, on a device.
 pub fn grad_norm<P: Parameters>(grad: &P) -> f32 {
-    math::sqrt(super::vector::dot(grad, grad))
+    grad_norm_with(&super::PORTABLE, grad)
+}
+
+/// [`grad_norm`] with the partial sums by `kernels` (the same bits).
+pub fn grad_norm_with<K: super::Kernels, P: Parameters>(kernels: &K, grad: &P) -> f32 {
+    math::sqrt(super::vector::dot_with(kernels, grad, grad))
 }
 
 /// Scales `grad` so its norm is at most `max_norm` (PyTorch's `clip_grad_norm_`: factor

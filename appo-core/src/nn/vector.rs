@@ -6,33 +6,44 @@
 //! [`dot`], sums in one fixed order that vectorises on the host and is computed the same way,
 //! one value at a time, on a device. The Euclidean norm is [`super::grad_norm`], `√dot(x, x)`.
 
-use super::Parameters;
+use super::{Kernels, PORTABLE, Parameters};
 
 /// Lanes of the fixed-order sum in [`dot`].
-const LANES: usize = 16;
+pub const LANES: usize = 16;
 
 /// `Σ_i a_i·b_i`. The products of each tensor go into 16 partial sums by index modulo 16 (in
 /// index order), the partial sums of all tensors are added lane by lane in visit order, and the
 /// 16 lanes last, in lane order.
 pub fn dot<P: Parameters>(a: &P, b: &P) -> f32 {
+    dot_with(&PORTABLE, a, b)
+}
+
+/// [`dot`] with each tensor's partial sums by `kernels` ([`Kernels::dot_lanes`]; the same bits
+/// on every implementation).
+pub fn dot_with<K: Kernels, P: Parameters>(kernels: &K, a: &P, b: &P) -> f32 {
     let mut lanes = [0.0f32; LANES];
-    P::zip_ref(a, b, &mut |x, y| {
-        let mut xs = x.chunks_exact(LANES);
-        let mut ys = y.chunks_exact(LANES);
-        for (xc, yc) in (&mut xs).zip(&mut ys) {
-            for ((lane, &xi), &yi) in lanes.iter_mut().zip(xc).zip(yc) {
-                *lane += xi * yi;
-            }
-        }
-        for ((lane, &xi), &yi) in lanes.iter_mut().zip(xs.remainder()).zip(ys.remainder()) {
-            *lane += xi * yi;
-        }
-    });
+    P::zip_ref(a, b, &mut |x, y| kernels.dot_lanes(&mut lanes, x, y));
     let mut sum = 0.0f32;
     for lane in lanes {
         sum += lane;
     }
     sum
+}
+
+/// `lanes[i mod 16] += x_i·y_i` for `i` in order (product rounded, then the sum): one tensor of
+/// [`dot`].
+#[inline(always)]
+pub fn dot_lanes(lanes: &mut [f32; LANES], x: &[f32], y: &[f32]) {
+    let mut xs = x.chunks_exact(LANES);
+    let mut ys = y.chunks_exact(LANES);
+    for (xc, yc) in (&mut xs).zip(&mut ys) {
+        for ((lane, &xi), &yi) in lanes.iter_mut().zip(xc).zip(yc) {
+            *lane += xi * yi;
+        }
+    }
+    for ((lane, &xi), &yi) in lanes.iter_mut().zip(xs.remainder()).zip(ys.remainder()) {
+        *lane += xi * yi;
+    }
 }
 
 /// `y ← y + alpha·x`.

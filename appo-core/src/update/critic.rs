@@ -3,7 +3,7 @@
 
 use super::UpdateConfig;
 use crate::nn::{
-    Adam, Kernels, Mlp, MlpCache, PORTABLE, Parameters, TILE, Tile, clip_factor, grad_norm,
+    Adam, Kernels, Mlp, MlpCache, PORTABLE, Parameters, TILE, Tile, clip_factor, grad_norm_with,
 };
 use crate::rollout::Sample;
 
@@ -108,7 +108,7 @@ pub(super) fn finite_step<K: Kernels, P: Parameters>(
     grad: &P,
     max_norm: f32,
 ) -> bool {
-    let norm = grad_norm(grad);
+    let norm = grad_norm_with(kernels, grad);
     if !norm.is_finite() {
         return false;
     }

@@ -321,7 +321,7 @@ pub fn gather<const OBS: usize, const ACT: usize, const M: usize>(
     gather_with(&PORTABLE, samples, order, x);
 }
 
-/// [`gather`], the observations copied sample-major and turned feature-major by `kernels`
+/// [`gather`], the observations turned feature-major by `kernels`
 /// ([`Kernels::tile_from_samples`]: pure data movement, the same values on every copy).
 pub fn gather_with<K: Kernels, const OBS: usize, const ACT: usize, const M: usize>(
     kernels: &K,
@@ -329,11 +329,12 @@ pub fn gather_with<K: Kernels, const OBS: usize, const ACT: usize, const M: usiz
     order: &[u32],
     x: &mut [[f32; TILE]; OBS],
 ) {
-    let n = order.len().min(TILE);
-    let mut rows = [[0.0f32; OBS]; TILE];
-    for (row, &idx) in rows.iter_mut().zip(&order[..n]) {
-        *row = samples[idx as usize].obs;
-    }
+    let zero = [0.0f32; OBS];
+    let rows: [&[f32; OBS]; TILE] = core::array::from_fn(|t| {
+        order
+            .get(t)
+            .map_or(&zero, |&idx| &samples[idx as usize].obs)
+    });
     kernels.tile_from_samples(&rows, x);
 }
 

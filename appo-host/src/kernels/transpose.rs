@@ -41,7 +41,7 @@ pub(super) unsafe fn transpose_avx512<const F: usize>(x: &Tile<F>, xs: &mut [[f3
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
 pub(super) unsafe fn tile_from_samples_avx512<const F: usize>(
-    xs: &[[f32; F]; TILE],
+    xs: &[&[f32; F]; TILE],
     x: &mut Tile<F>,
 ) {
     if F < TILE {
