@@ -199,6 +199,11 @@ macro_rules! compiled_for {
             }
 
             #[target_feature(enable = $features)]
+            pub(super) fn axpy(y: &mut [f32], alpha: f32, x: &[f32]) {
+                vector::axpy_slice(y, alpha, x);
+            }
+
+            #[target_feature(enable = $features)]
             pub(super) fn adam(
                 step: &AdamStep,
                 p: &mut [f32],
@@ -289,6 +294,10 @@ impl<A: MulAdd> Kernels for Detected<A> {
 
     fn dot_lanes(&self, lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]) {
         dispatch!(self, dot_lanes, lanes, x, y)
+    }
+
+    fn axpy(&self, y: &mut [f32], alpha: f32, x: &[f32]) {
+        dispatch!(self, axpy, y, alpha, x)
     }
 
     fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {

@@ -54,6 +54,9 @@ pub trait Kernels: Sync {
     /// [`vector::dot_lanes`]: one tensor's partial sums of a dot product.
     fn dot_lanes(&self, lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]);
 
+    /// [`vector::axpy_slice`]: `y ← y + alpha·x` on matching tensors.
+    fn axpy(&self, y: &mut [f32], alpha: f32, x: &[f32]);
+
     /// [`AdamStep::apply`] on matching tensors.
     fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]);
 }
@@ -136,6 +139,11 @@ impl<A: MulAdd> Kernels for Portable<A> {
     #[inline(always)]
     fn dot_lanes(&self, lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]) {
         vector::dot_lanes(lanes, x, y);
+    }
+
+    #[inline(always)]
+    fn axpy(&self, y: &mut [f32], alpha: f32, x: &[f32]) {
+        vector::axpy_slice(y, alpha, x);
     }
 
     #[inline(always)]

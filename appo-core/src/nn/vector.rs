@@ -48,11 +48,21 @@ pub fn dot_lanes(lanes: &mut [f32; LANES], x: &[f32], y: &[f32]) {
 
 /// `y ← y + alpha·x`.
 pub fn axpy<P: Parameters>(y: &mut P, alpha: f32, x: &P) {
-    P::zip2(y, x, &mut |ys, xs| {
-        for (yi, &xi) in ys.iter_mut().zip(xs) {
-            *yi += alpha * xi;
-        }
-    });
+    axpy_with(&PORTABLE, y, alpha, x);
+}
+
+/// [`axpy`], tensor by tensor by `kernels` ([`Kernels::axpy`]; element-wise, the same bits on
+/// every implementation).
+pub fn axpy_with<K: Kernels, P: Parameters>(kernels: &K, y: &mut P, alpha: f32, x: &P) {
+    P::zip2(y, x, &mut |ys, xs| kernels.axpy(ys, alpha, xs));
+}
+
+/// `y_i ← y_i + alpha·x_i` on matching tensors (product rounded, then the sum).
+#[inline(always)]
+pub fn axpy_slice(y: &mut [f32], alpha: f32, x: &[f32]) {
+    for (yi, &xi) in y.iter_mut().zip(x) {
+        *yi += alpha * xi;
+    }
 }
 
 /// `x ← alpha·x`.

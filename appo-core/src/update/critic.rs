@@ -4,6 +4,7 @@
 use super::UpdateConfig;
 use crate::nn::{
     Adam, Kernels, Mlp, MlpCache, PORTABLE, Parameters, TILE, Tile, clip_factor, grad_norm_with,
+    vector,
 };
 use crate::rollout::Sample;
 
@@ -88,12 +89,7 @@ pub(super) fn critic_gradient_with<
         critic.backward_tile_with(kernels, x, tile, &dy, chunk.len(), grad, None);
     }
     if l2 > 0.0 {
-        let c = 2.0 * l2;
-        Mlp::zip2(grad, critic, &mut |g, p| {
-            for (gi, &pi) in g.iter_mut().zip(p.iter()) {
-                *gi += c * pi;
-            }
-        });
+        vector::axpy_with(kernels, grad, 2.0 * l2, critic);
     }
     loss / n
 }
