@@ -15,6 +15,13 @@
 //! caller), the copies are three one-line calls per kernel, and the only `unsafe` is calling a
 //! copy whose features [`Level::available`] has just detected.
 //!
+//! What the wide copies do beyond compiling the core's loops for their unit, none of which
+//! changes a bit: eight rows per dense block on AVX-512 (eight zmm accumulators, enough to cover
+//! the FMA's latency; AVX2 keeps four rows of two ymm each), the tile transpositions of the
+//! weight gradient and of gathering the observations as AVX-512 shuffles (`transpose`; the
+//! core moves them one value at a time), and Adam with the CPU's square root (`f32::sqrt`,
+//! correctly rounded like the core's software one).
+//!
 //! [`HardwareFused`] is the fused rounding for host training: `f32::mul_add`, one `vfmadd`
 //! inside the AVX2 and AVX-512 copies, the C library's correctly rounded `fmaf` in the baseline
 //! copy; the same bits as the core's software `Fused` everywhere.

@@ -626,7 +626,7 @@ fn update_takes_one_adam_step_per_minibatch_over_shuffled_epochs() {
             &crate::nn::PORTABLE,
             &mut hand.policy,
             &mut hand.policy_opt,
-            &mut *work.policy_grad,
+            &*work.policy_grad,
             config.max_grad_norm,
         ));
         policy::clamp_log_std(&mut hand.policy, &config);
@@ -652,7 +652,7 @@ fn update_takes_one_adam_step_per_minibatch_over_shuffled_epochs() {
                 &crate::nn::PORTABLE,
                 critic,
                 opt,
-                &mut *work.critic_grad,
+                &*work.critic_grad,
                 config.max_grad_norm
             ));
         }
