@@ -341,3 +341,147 @@ fn transpose_block(b: &mut [[f32; TILE]; CHUNK]) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Both transpositions against their element-wise definition, for fewer than 16 features
+    /// (one by one), exactly 16 (one block) and 20 (a last block overlapping the first).
+    #[test]
+    fn transpositions_move_every_value_to_its_place() {
+        fn check<const F: usize>() {
+            let mut x = [[0.0f32; TILE]; F];
+            for (k, row) in x.iter_mut().enumerate() {
+                for (t, v) in row.iter_mut().enumerate() {
+                    *v = (k * TILE + t) as f32;
+                }
+            }
+            let mut xs = [[-1.0f32; F]; TILE];
+            transpose(&x, &mut xs);
+            for t in 0..TILE {
+                for k in 0..F {
+                    assert_eq!(xs[t][k], x[k][t], "transpose, F = {F}, t = {t}, k = {k}");
+                }
+            }
+            let rows: [&[f32; F]; TILE] = core::array::from_fn(|t| &xs[t]);
+            let mut back = [[-1.0f32; TILE]; F];
+            tile_from_samples(&rows, &mut back);
+            assert_eq!(back, x, "tile_from_samples, F = {F}");
+        }
+        check::<5>();
+        check::<16>();
+        check::<20>();
+    }
+
+    /// Every block size gives the bits of the plain loops in the documented order, for both
+    /// roundings: a width that is not a multiple of 16 (overlapping weight-gradient blocks),
+    /// row counts that leave remainders, and a partial tile.
+    #[test]
+    fn every_block_size_gives_the_plain_loops_bits() {
+        fn check<A: MulAdd>() {
+            const I: usize = 20;
+            const O: usize = 11;
+            let n = 13;
+            let value = |i: usize| ((i * 7919) % 1000) as f32 / 250.0 - 2.0;
+            let mut layer = Dense::<I, O>::zeroed();
+            let mut start = Dense::<I, O>::zeroed();
+            for o in 0..O {
+                layer.bias[o] = value(o);
+                start.bias[o] = value(o + 50);
+                for k in 0..I {
+                    layer.weight[o][k] = value(o * I + k + 100);
+                    start.weight[o][k] = value(o * I + k + 900);
+                }
+            }
+            let mut x = [[0.0f32; TILE]; I];
+            for (k, row) in x.iter_mut().enumerate() {
+                for (t, v) in row.iter_mut().enumerate() {
+                    *v = value(k * TILE + t + 2000);
+                }
+            }
+            let mut dy = [[0.0f32; TILE]; O];
+            for (o, row) in dy.iter_mut().enumerate() {
+                for (t, v) in row.iter_mut().enumerate().take(n) {
+                    *v = value(o * TILE + t + 3000);
+                }
+            }
+            // The plain loops.
+            let mut y_want = [[0.0f32; TILE]; O];
+            let mut g_want = start.clone();
+            let mut dx_want = [[0.0f32; TILE]; I];
+            for t in 0..TILE {
+                for o in 0..O {
+                    let mut acc = layer.bias[o];
+                    for k in 0..I {
+                        acc = A::mul_add(layer.weight[o][k], x[k][t], acc);
+                    }
+                    y_want[o][t] = acc;
+                }
+                for k in 0..I {
+                    let mut acc = 0.0;
+                    for o in 0..O {
+                        acc = A::mul_add(layer.weight[o][k], dy[o][t], acc);
+                    }
+                    dx_want[k][t] = acc;
+                }
+            }
+            for o in 0..O {
+                for k in 0..I {
+                    for t in 0..n {
+                        g_want.weight[o][k] = A::mul_add(dy[o][t], x[k][t], g_want.weight[o][k]);
+                    }
+                }
+                for t in 0..n {
+                    g_want.bias[o] += dy[o][t];
+                }
+            }
+            fn blocked<A: MulAdd, const R: usize>(
+                layer: &Dense<I, O>,
+                start: &Dense<I, O>,
+                x: &Tile<I>,
+                dy: &Tile<O>,
+                n: usize,
+            ) -> (Tile<O>, Dense<I, O>, Tile<I>) {
+                let mut y = [[0.0f32; TILE]; O];
+                layer.forward_tile_by::<A, R>(x, &mut y);
+                let mut g = start.clone();
+                Dense::backward_params_by::<A, R>(x, dy, n, &mut g);
+                let mut dx = [[0.0f32; TILE]; I];
+                layer.backward_input_by::<A, R>(dy, &mut dx);
+                (y, g, dx)
+            }
+            let bits = |(y, g, dx): (Tile<O>, Dense<I, O>, Tile<I>)| {
+                let mut out: alloc::vec::Vec<u32> =
+                    y.as_flattened().iter().map(|v| v.to_bits()).collect();
+                out.extend(g.weight.as_flattened().iter().map(|v| v.to_bits()));
+                out.extend(g.bias.iter().map(|v| v.to_bits()));
+                out.extend(dx.as_flattened().iter().map(|v| v.to_bits()));
+                out
+            };
+            let want = bits((y_want, g_want, dx_want));
+            assert_eq!(
+                bits(blocked::<A, 1>(&layer, &start, &x, &dy, n)),
+                want,
+                "R = 1"
+            );
+            assert_eq!(
+                bits(blocked::<A, 3>(&layer, &start, &x, &dy, n)),
+                want,
+                "R = 3"
+            );
+            assert_eq!(
+                bits(blocked::<A, 4>(&layer, &start, &x, &dy, n)),
+                want,
+                "R = 4"
+            );
+            assert_eq!(
+                bits(blocked::<A, 8>(&layer, &start, &x, &dy, n)),
+                want,
+                "R = 8"
+            );
+        }
+        check::<Separate>();
+        check::<crate::nn::Fused>();
+    }
+}
