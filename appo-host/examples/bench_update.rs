@@ -1,7 +1,7 @@
 //! Times one full APPO update on the host's kernels: obs 60, hidden 64×64, act 2, one cost,
 //! 20 000 samples, 10 epochs (no KL early stop, so every epoch runs), one thread, for each
 //! rounding of the multiply-accumulate (separate, as the device; fused, as host training) in the
-//! widest kernel copy this CPU has. Prints the best wall time and the mean thread CPU time
+//! widest kernel copy this CPU has (or the one `--level baseline|avx2+fma|avx512` names). Prints the best wall time and the mean thread CPU time
 //! (which leaves out time preempted on a shared machine) of each, and the load average.
 //!
 //! With `--peer`, each round also runs the PyTorch peer (`ppo_update_bench.py` of
@@ -11,7 +11,7 @@
 //! whole run to one core: the peer inherits the affinity.
 //!
 //! `taskset -c 1 cargo run --release -p appo-host --example bench_update -- [--minibatch 64]
-//! [--repeats 3] [--rounds 1] [--samples 20000] [--only separate|fused] [--peer]`
+//! [--repeats 3] [--rounds 1] [--samples 20000] [--only separate|fused] [--level NAME] [--peer]`
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -23,7 +23,7 @@ use appo_core::objective::{Appo, AppoConfig, CostEstimate};
 use appo_core::rng::Rng;
 use appo_core::rollout::{Sample, synthetic};
 use appo_core::update::{Sequential, UpdateConfig, WorkspaceBuf, update_with};
-use appo_host::kernels::{Detected, HardwareFused};
+use appo_host::kernels::{Detected, HardwareFused, Level};
 
 const OBS: usize = 60;
 const H: usize = 64;
@@ -39,6 +39,8 @@ struct Args {
     /// Only this rounding ("separate" or "fused"), e.g. for counting instructions under
     /// callgrind.
     only: Option<String>,
+    /// The kernel copy to run (the widest this CPU has when `None`).
+    level: Option<Level>,
 }
 
 fn parse_args() -> Args {
@@ -49,6 +51,7 @@ fn parse_args() -> Args {
         rounds: 1,
         peer: false,
         only: None,
+        level: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -64,6 +67,12 @@ fn parse_args() -> Args {
             "--samples" => args.samples = value("--samples"),
             "--peer" => args.peer = true,
             "--only" => args.only = it.next(),
+            "--level" => {
+                let name = it.next().unwrap_or_default();
+                let level = Level::available().into_iter().find(|l| l.name() == name);
+                args.level =
+                    Some(level.unwrap_or_else(|| panic!("this CPU has no kernel copy {name:?}")));
+            }
             other => panic!("unknown argument {other}"),
         }
     }
@@ -190,8 +199,9 @@ fn report(name: &str, samples: usize, (wall, cpu): (f64, f64), peer: Option<(f64
 
 fn main() {
     let args = parse_args();
-    let separate = Detected::<Separate>::best();
-    let fused = Detected::<HardwareFused>::best();
+    let level = args.level.unwrap_or_else(Level::best);
+    let separate = Detected::<Separate>::at(level).expect("an available level");
+    let fused = Detected::<HardwareFused>::at(level).expect("an available level");
     println!(
         "update obs {OBS} hidden {H}x{H} act {ACT} cost 1, {} samples x {EPOCHS} epochs, minibatch {}, one thread, kernels {}",
         args.samples,

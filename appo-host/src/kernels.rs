@@ -18,8 +18,8 @@
 //! What the wide copies do beyond compiling the core's loops for their unit, none of which
 //! changes a bit: eight rows per dense block on AVX-512 (eight zmm accumulators, enough to cover
 //! the FMA's latency; AVX2 keeps four rows of two ymm each), the tile transpositions of the
-//! weight gradient and of gathering the observations as AVX-512 shuffles (`transpose`; the
-//! core moves them one value at a time), and Adam with the CPU's square root (`f32::sqrt`,
+//! weight gradient and of gathering the observations as AVX-512 or AVX2 shuffles (`transpose`;
+//! the core moves them one value at a time), and Adam with the CPU's square root (`f32::sqrt`,
 //! correctly rounded like the core's software one).
 //!
 //! [`HardwareFused`] is the fused rounding for host training: `f32::mul_add`, one `vfmadd`
@@ -230,8 +230,8 @@ compiled_for!(
     avx2,
     "avx2,fma",
     4,
-    appo_core::nn::transpose,
-    appo_core::nn::tile_from_samples
+    super::transpose::transpose_avx2,
+    super::transpose::tile_from_samples_avx2
 );
 #[cfg(target_arch = "x86_64")]
 compiled_for!(
