@@ -34,16 +34,19 @@ pub fn dot_with<K: Kernels, P: Parameters>(kernels: &K, a: &P, b: &P) -> f32 {
 /// [`dot`].
 #[inline(always)]
 pub fn dot_lanes(lanes: &mut [f32; LANES], x: &[f32], y: &[f32]) {
+    // A local copy, so the sums stay in registers (through `lanes` LLVM stored them every step).
+    let mut acc = *lanes;
     let mut xs = x.chunks_exact(LANES);
     let mut ys = y.chunks_exact(LANES);
     for (xc, yc) in (&mut xs).zip(&mut ys) {
-        for ((lane, &xi), &yi) in lanes.iter_mut().zip(xc).zip(yc) {
+        for ((lane, &xi), &yi) in acc.iter_mut().zip(xc).zip(yc) {
             *lane += xi * yi;
         }
     }
-    for ((lane, &xi), &yi) in lanes.iter_mut().zip(xs.remainder()).zip(ys.remainder()) {
+    for ((lane, &xi), &yi) in acc.iter_mut().zip(xs.remainder()).zip(ys.remainder()) {
         *lane += xi * yi;
     }
+    *lanes = acc;
 }
 
 /// `y ← y + alpha·x`.
