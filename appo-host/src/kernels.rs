@@ -139,7 +139,7 @@ impl<A: MulAdd> Default for Detected<A> {
 /// hold (a block's rows are independent sums, so this changes no bit).
 #[cfg(target_arch = "x86_64")]
 macro_rules! compiled_for {
-    ($name:ident, $features:literal, $block:literal, $transpose:path, $from_samples:path) => {
+    ($name:ident, $features:literal, $block:literal, $width:literal, $transpose:path, $from_samples:path) => {
         mod $name {
             use super::*;
 
@@ -166,7 +166,7 @@ macro_rules! compiled_for {
                 unsafe {
                     $transpose(x, &mut xs)
                 };
-                Dense::backward_params_sample_major_by::<A, $block>(&xs, dy, n, grad);
+                Dense::backward_params_sample_major_by::<A, $block, $width>(&xs, dy, n, grad);
             }
 
             #[target_feature(enable = $features)]
@@ -230,6 +230,7 @@ compiled_for!(
     avx2,
     "avx2,fma",
     4,
+    16,
     super::transpose::transpose_avx2,
     super::transpose::tile_from_samples_avx2
 );
@@ -238,6 +239,7 @@ compiled_for!(
     avx512,
     "avx512f,avx2,fma",
     8,
+    32,
     super::transpose::transpose_avx512,
     super::transpose::tile_from_samples_avx512
 );

@@ -145,13 +145,14 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         // Sample-major copy of the inputs, so a block's loads run across inputs of one sample.
         let mut xs = [[0.0f32; I]; TILE];
         transpose(x, &mut xs);
-        Self::backward_params_sample_major_by::<A, R>(&xs, dy, n, grad);
+        Self::backward_params_sample_major_by::<A, R, CHUNK>(&xs, dy, n, grad);
     }
 
     /// [`Dense::backward_params_by`] from the inputs made sample-major (`xs[t][k] = x[k][t]`,
-    /// [`transpose`]'s result, which a host may compute with its own shuffles).
+    /// [`transpose`]'s result, which a host may compute with its own shuffles), in blocks of `R`
+    /// rows × `W` inputs (`W` a multiple of 16; layers narrower than `W` take blocks of 16).
     #[inline(always)]
-    pub fn backward_params_sample_major_by<A: MulAdd, const R: usize>(
+    pub fn backward_params_sample_major_by<A: MulAdd, const R: usize, const W: usize>(
         xs: &[[f32; I]; TILE],
         dy: &Tile<O>,
         n: usize,
@@ -160,36 +161,31 @@ impl<const I: usize, const O: usize> Dense<I, O> {
         let n = n.min(TILE);
         let mut o = 0;
         while o + R <= O {
-            Self::grad_rows::<A, R>(xs, dy, n, o, grad);
+            Self::grad_rows::<A, R, W>(xs, dy, n, o, grad);
             o += R;
         }
         while o < O {
-            Self::grad_rows::<A, 1>(xs, dy, n, o, grad);
+            Self::grad_rows::<A, 1, W>(xs, dy, n, o, grad);
             o += 1;
         }
     }
 
     /// Weight-gradient rows `o..o + R` and their biases, of [`Dense::backward_params_by`].
     #[inline(always)]
-    fn grad_rows<A: MulAdd, const R: usize>(
+    fn grad_rows<A: MulAdd, const R: usize, const W: usize>(
         xs: &[[f32; I]; TILE],
         dy: &Tile<O>,
         n: usize,
         o: usize,
         grad: &mut Self,
     ) {
-        if I < CHUNK {
+        if I >= W {
+            Self::weight_rows::<A, R, W>(xs, dy, n, o, grad);
+        } else if I >= CHUNK {
+            Self::weight_rows::<A, R, CHUNK>(xs, dy, n, o, grad);
+        } else {
             for k in 0..I {
                 Self::grad_block::<A, R, 1>(xs, dy, n, o, k, 0, grad);
-            }
-        } else {
-            let mut k = 0;
-            while k + CHUNK <= I {
-                Self::grad_block::<A, R, CHUNK>(xs, dy, n, o, k, 0, grad);
-                k += CHUNK;
-            }
-            if k < I {
-                Self::grad_block::<A, R, CHUNK>(xs, dy, n, o, I - CHUNK, k - (I - CHUNK), grad);
             }
         }
         for b in 0..R {
@@ -198,6 +194,26 @@ impl<const I: usize, const O: usize> Dense<I, O> {
                 bias += d;
             }
             grad.bias[o + b] = bias;
+        }
+    }
+
+    /// The weights of rows `o..o + R` in blocks of `W ≤ I` inputs, the last one overlapping the
+    /// one before when `W` does not divide `I` (it stores only its new inputs).
+    #[inline(always)]
+    fn weight_rows<A: MulAdd, const R: usize, const W: usize>(
+        xs: &[[f32; I]; TILE],
+        dy: &Tile<O>,
+        n: usize,
+        o: usize,
+        grad: &mut Self,
+    ) {
+        let mut k = 0;
+        while k + W <= I {
+            Self::grad_block::<A, R, W>(xs, dy, n, o, k, 0, grad);
+            k += W;
+        }
+        if k < I {
+            Self::grad_block::<A, R, W>(xs, dy, n, o, I - W, k - (I - W), grad);
         }
     }
 
@@ -375,12 +391,11 @@ mod tests {
     }
 
     /// Every block size gives the bits of the plain loops in the documented order, for both
-    /// roundings: a width that is not a multiple of 16 (overlapping weight-gradient blocks),
-    /// row counts that leave remainders, and a partial tile.
+    /// roundings: widths that are not multiples of the block width (overlapping weight-gradient
+    /// blocks), row counts that leave remainders, and a partial tile.
     #[test]
     fn every_block_size_gives_the_plain_loops_bits() {
-        fn check<A: MulAdd>() {
-            const I: usize = 20;
+        fn check<A: MulAdd, const I: usize>() {
             const O: usize = 11;
             let n = 13;
             let value = |i: usize| ((i * 7919) % 1000) as f32 / 250.0 - 2.0;
@@ -436,7 +451,7 @@ mod tests {
                     g_want.bias[o] += dy[o][t];
                 }
             }
-            fn blocked<A: MulAdd, const R: usize>(
+            fn blocked<A: MulAdd, const I: usize, const R: usize, const W: usize>(
                 layer: &Dense<I, O>,
                 start: &Dense<I, O>,
                 x: &Tile<I>,
@@ -446,7 +461,9 @@ mod tests {
                 let mut y = [[0.0f32; TILE]; O];
                 layer.forward_tile_by::<A, R>(x, &mut y);
                 let mut g = start.clone();
-                Dense::backward_params_by::<A, R>(x, dy, n, &mut g);
+                let mut xs = [[0.0f32; I]; TILE];
+                transpose(x, &mut xs);
+                Dense::backward_params_sample_major_by::<A, R, W>(&xs, dy, n, &mut g);
                 let mut dx = [[0.0f32; TILE]; I];
                 layer.backward_input_by::<A, R>(dy, &mut dx);
                 (y, g, dx)
@@ -460,28 +477,22 @@ mod tests {
                 out
             };
             let want = bits((y_want, g_want, dx_want));
-            assert_eq!(
-                bits(blocked::<A, 1>(&layer, &start, &x, &dy, n)),
-                want,
-                "R = 1"
-            );
-            assert_eq!(
-                bits(blocked::<A, 3>(&layer, &start, &x, &dy, n)),
-                want,
-                "R = 3"
-            );
-            assert_eq!(
-                bits(blocked::<A, 4>(&layer, &start, &x, &dy, n)),
-                want,
-                "R = 4"
-            );
-            assert_eq!(
-                bits(blocked::<A, 8>(&layer, &start, &x, &dy, n)),
-                want,
-                "R = 8"
-            );
+            let got = [
+                bits(blocked::<A, I, 1, 16>(&layer, &start, &x, &dy, n)),
+                bits(blocked::<A, I, 3, 16>(&layer, &start, &x, &dy, n)),
+                bits(blocked::<A, I, 4, 16>(&layer, &start, &x, &dy, n)),
+                bits(blocked::<A, I, 8, 16>(&layer, &start, &x, &dy, n)),
+                bits(blocked::<A, I, 8, 32>(&layer, &start, &x, &dy, n)),
+            ];
+            for (case, got) in got.iter().enumerate() {
+                assert_eq!(got, &want, "I = {I}, blocking {case}");
+            }
         }
-        check::<Separate>();
-        check::<crate::nn::Fused>();
+        // 20 inputs: blocks of 16 overlap (blocks of 32 fall back to 16); 40: blocks of 32 and
+        // of 16 overlap.
+        check::<Separate, 20>();
+        check::<Separate, 40>();
+        check::<crate::nn::Fused, 20>();
+        check::<crate::nn::Fused, 40>();
     }
 }
