@@ -16,8 +16,9 @@
 //! copy whose features [`Level::available`] has just detected.
 //!
 //! What the wide copies do beyond compiling the core's loops for their unit, none of which
-//! changes a bit: eight rows per dense block on AVX-512 (eight zmm accumulators, enough to cover
-//! the FMA's latency; AVX2 keeps four rows of two ymm each), the tile transpositions of the
+//! changes a bit: more rows per dense block on AVX-512 (twelve zmm accumulators in the forward
+//! and input-gradient kernels, 8 rows × 32 inputs in the weight gradient: enough to cover the
+//! FMA's latency; AVX2 keeps four rows of two ymm each), the tile transpositions of the
 //! weight gradient and of gathering the observations as AVX-512 or AVX2 shuffles (`transpose`;
 //! the core moves them one value at a time), and Adam with the CPU's square root (`f32::sqrt`,
 //! correctly rounded like the core's software one).
@@ -135,11 +136,16 @@ impl<A: MulAdd> Default for Detected<A> {
 
 /// The kernels compiled with `#[target_feature(enable = $features)]`, one function each (not
 /// inlined into each other, so that each loop nest is vectorised on its own), with the dense
-/// kernels' rows per block `$block`: as many independent accumulators as the unit's registers
-/// hold (a block's rows are independent sums, so this changes no bit).
+/// forward and input-gradient kernels' rows per block `$block` and the weight gradient's blocks
+/// of `$grad_rows` rows × `$width` inputs: as many independent accumulators as the unit's
+/// registers hold (a block's accumulators are independent sums, so this changes no bit). The
+/// AVX-512 figures are measured on a Zen 5 (`bench_update`, minibatch 64, fused, best of five,
+/// interleaved runs): 8 forward rows against 4, 0.243 s against 0.272 s (16 spilled: 0.280 s);
+/// 12 against 8, 0.200–0.210 s against 0.202–0.216 s; weight-gradient blocks 8 × 32 against
+/// 8 × 16, 0.198–0.200 s against 0.212–0.215 s.
 #[cfg(target_arch = "x86_64")]
 macro_rules! compiled_for {
-    ($name:ident, $features:literal, $block:literal, $width:literal, $transpose:path, $from_samples:path) => {
+    ($name:ident, $features:literal, $block:literal, $grad_rows:literal, $width:literal, $transpose:path, $from_samples:path) => {
         mod $name {
             use super::*;
 
@@ -166,7 +172,7 @@ macro_rules! compiled_for {
                 unsafe {
                     $transpose(x, &mut xs)
                 };
-                Dense::backward_params_sample_major_by::<A, $block, $width>(&xs, dy, n, grad);
+                Dense::backward_params_sample_major_by::<A, $grad_rows, $width>(&xs, dy, n, grad);
             }
 
             #[target_feature(enable = $features)]
@@ -226,9 +232,11 @@ macro_rules! compiled_for {
 }
 
 #[cfg(target_arch = "x86_64")]
+// AVX2: four rows of two ymm each; AVX-512: see the macro's doc.
 compiled_for!(
     avx2,
     "avx2,fma",
+    4,
     4,
     16,
     super::transpose::transpose_avx2,
@@ -238,6 +246,7 @@ compiled_for!(
 compiled_for!(
     avx512,
     "avx512f,avx2,fma",
+    12,
     8,
     32,
     super::transpose::transpose_avx512,

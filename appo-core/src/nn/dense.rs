@@ -90,13 +90,17 @@ impl<const I: usize, const O: usize> Dense<I, O> {
     }
 
     /// [`Dense::forward_tile`], outputs `R` at a time, each loaded input row feeding that many
-    /// accumulators.
+    /// accumulators (what is left, [`BLOCK`] and then one at a time).
     #[inline(always)]
     pub fn forward_tile_by<A: MulAdd, const R: usize>(&self, x: &Tile<I>, y: &mut Tile<O>) {
         let mut o = 0;
         while o + R <= O {
             self.forward_rows::<A, R>(x, o, y);
             o += R;
+        }
+        while R > BLOCK && o + BLOCK <= O {
+            self.forward_rows::<A, BLOCK>(x, o, y);
+            o += BLOCK;
         }
         while o < O {
             self.forward_rows::<A, 1>(x, o, y);
@@ -256,13 +260,17 @@ impl<const I: usize, const O: usize> Dense<I, O> {
     }
 
     /// [`Dense::backward_input`], inputs `R` at a time so each loaded `dy` row feeds that many
-    /// accumulators.
+    /// accumulators (what is left, [`BLOCK`] and then one at a time).
     #[inline(always)]
     pub fn backward_input_by<A: MulAdd, const R: usize>(&self, dy: &Tile<O>, dx: &mut Tile<I>) {
         let mut k = 0;
         while k + R <= I {
             self.input_rows::<A, R>(dy, k, dx);
             k += R;
+        }
+        while R > BLOCK && k + BLOCK <= I {
+            self.input_rows::<A, BLOCK>(dy, k, dx);
+            k += BLOCK;
         }
         while k < I {
             self.input_rows::<A, 1>(dy, k, dx);
@@ -483,6 +491,7 @@ mod tests {
                 bits(blocked::<A, I, 4, 16>(&layer, &start, &x, &dy, n)),
                 bits(blocked::<A, I, 8, 16>(&layer, &start, &x, &dy, n)),
                 bits(blocked::<A, I, 8, 32>(&layer, &start, &x, &dy, n)),
+                bits(blocked::<A, I, 12, 32>(&layer, &start, &x, &dy, n)),
             ];
             for (case, got) in got.iter().enumerate() {
                 assert_eq!(got, &want, "I = {I}, blocking {case}");

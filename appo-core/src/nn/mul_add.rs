@@ -14,7 +14,7 @@
 //!   20 000-sample update on the AVX-512 copy of a Zen 5, best wall time at load ≈ 5 on 2
 //!   cores: 0.517 s separate, 0.532 s fused at minibatch 64; 0.45–0.47 s and 0.46–0.54 s at
 //!   2000: no faster, within noise (the kernels then kept four accumulators per block, half
-//!   the FMA's latency on a 16-sample tile; appo-host's AVX-512 copy now keeps eight).
+//!   the FMA's latency on a 16-sample tile; appo-host's AVX-512 copy now keeps more).
 //! - Device: the Cortex-M4F has `VFMA.F32`, but reaching it from Rust needs `f32::mul_add`
 //!   (std only) or inline assembly (unsafe, not in this crate), so [`Fused`] there is libm's
 //!   software `fmaf`. One 64×64 inference in QEMU: 2 431 833 instructions fused against
