@@ -15,6 +15,14 @@
 //! caller), the copies are three one-line calls per kernel, and the only `unsafe` is calling a
 //! copy whose features [`Level::available`] has just detected.
 //!
+//! What the wide copies do beyond compiling the core's loops for their unit, none of which
+//! changes a bit: more rows per dense block on AVX-512 (twelve zmm accumulators in the forward
+//! and input-gradient kernels, 8 rows × 32 inputs in the weight gradient: enough to cover the
+//! FMA's latency; AVX2 keeps four rows of two ymm each), the tile transpositions of the
+//! weight gradient and of gathering the observations as AVX-512 or AVX2 shuffles (`transpose`;
+//! the core moves them one value at a time), and Adam with the CPU's square root (`f32::sqrt`,
+//! correctly rounded like the core's software one).
+//!
 //! [`HardwareFused`] is the fused rounding for host training: `f32::mul_add`, one `vfmadd`
 //! inside the AVX2 and AVX-512 copies, the C library's correctly rounded `fmaf` in the baseline
 //! copy; the same bits as the core's software `Fused` everywhere.
@@ -22,7 +30,10 @@
 
 use std::marker::PhantomData;
 
-use appo_core::nn::{AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, Tile};
+use appo_core::nn::{AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, TILE, Tile, vector};
+
+#[cfg(target_arch = "x86_64")]
+mod transpose;
 
 /// `c + a·b` rounded once by `f32::mul_add` (see the module doc).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -124,10 +135,17 @@ impl<A: MulAdd> Default for Detected<A> {
 }
 
 /// The kernels compiled with `#[target_feature(enable = $features)]`, one function each (not
-/// inlined into each other, so that each loop nest is vectorised on its own).
+/// inlined into each other, so that each loop nest is vectorised on its own), with the dense
+/// forward and input-gradient kernels' rows per block `$block` and the weight gradient's blocks
+/// of `$grad_rows` rows × `$width` inputs: as many independent accumulators as the unit's
+/// registers hold (a block's accumulators are independent sums, so this changes no bit). The
+/// AVX-512 figures are measured on a Zen 5 (`bench_update`, minibatch 64, fused, best of five,
+/// interleaved runs): 8 forward rows against 4, 0.243 s against 0.272 s (16 spilled: 0.280 s);
+/// 12 against 8, 0.200–0.210 s against 0.202–0.216 s; weight-gradient blocks 8 × 32 against
+/// 8 × 16, 0.198–0.200 s against 0.212–0.215 s.
 #[cfg(target_arch = "x86_64")]
 macro_rules! compiled_for {
-    ($name:ident, $features:literal) => {
+    ($name:ident, $features:literal, $block:literal, $grad_rows:literal, $width:literal, $transpose:path, $from_samples:path) => {
         mod $name {
             use super::*;
 
@@ -137,7 +155,7 @@ macro_rules! compiled_for {
                 x: &Tile<I>,
                 y: &mut Tile<O>,
             ) {
-                layer.forward_tile::<A>(x, y);
+                layer.forward_tile_by::<A, $block>(x, y);
             }
 
             #[target_feature(enable = $features)]
@@ -147,7 +165,14 @@ macro_rules! compiled_for {
                 n: usize,
                 grad: &mut Dense<I, O>,
             ) {
-                Dense::backward_params::<A>(x, dy, n, grad);
+                let mut xs = [[0.0f32; I]; TILE];
+                // SAFETY: this copy runs only where its features (which include the
+                // transposition's) were detected.
+                #[allow(unused_unsafe)]
+                unsafe {
+                    $transpose(x, &mut xs)
+                };
+                Dense::backward_params_sample_major_by::<A, $grad_rows, $width>(&xs, dy, n, grad);
             }
 
             #[target_feature(enable = $features)]
@@ -156,7 +181,7 @@ macro_rules! compiled_for {
                 dy: &Tile<O>,
                 dx: &mut Tile<I>,
             ) {
-                layer.backward_input::<A>(dy, dx);
+                layer.backward_input_by::<A, $block>(dy, dx);
             }
 
             #[target_feature(enable = $features)]
@@ -170,6 +195,28 @@ macro_rules! compiled_for {
             }
 
             #[target_feature(enable = $features)]
+            pub(super) fn tile_from_samples<const F: usize>(
+                rows: &[&[f32; F]; TILE],
+                x: &mut Tile<F>,
+            ) {
+                // SAFETY: as for the transposition above.
+                #[allow(unused_unsafe)]
+                unsafe {
+                    $from_samples(rows, x)
+                };
+            }
+
+            #[target_feature(enable = $features)]
+            pub(super) fn dot_lanes(lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]) {
+                vector::dot_lanes(lanes, x, y);
+            }
+
+            #[target_feature(enable = $features)]
+            pub(super) fn axpy(y: &mut [f32], alpha: f32, x: &[f32]) {
+                vector::axpy_slice(y, alpha, x);
+            }
+
+            #[target_feature(enable = $features)]
             pub(super) fn adam(
                 step: &AdamStep,
                 p: &mut [f32],
@@ -177,16 +224,34 @@ macro_rules! compiled_for {
                 m: &mut [f32],
                 v: &mut [f32],
             ) {
-                step.apply(p, g, m, v);
+                // The CPU's correctly rounded square root: the bits of the core's software one.
+                step.apply_with(p, g, m, v, f32::sqrt);
             }
         }
     };
 }
 
 #[cfg(target_arch = "x86_64")]
-compiled_for!(avx2, "avx2,fma");
+// AVX2: four rows of two ymm each; AVX-512: see the macro's doc.
+compiled_for!(
+    avx2,
+    "avx2,fma",
+    4,
+    4,
+    16,
+    super::transpose::transpose_avx2,
+    super::transpose::tile_from_samples_avx2
+);
 #[cfg(target_arch = "x86_64")]
-compiled_for!(avx512, "avx512f,avx2,fma");
+compiled_for!(
+    avx512,
+    "avx512f,avx2,fma",
+    12,
+    8,
+    32,
+    super::transpose::transpose_avx512,
+    super::transpose::tile_from_samples_avx512
+);
 
 /// Calls `$kernel` of the copy for `$self.level` with `$args`; the baseline is the core's
 /// [`Portable`] copy.
@@ -239,6 +304,18 @@ impl<A: MulAdd> Kernels for Detected<A> {
 
     fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>) {
         dispatch!(self, tanh_backward::<F>, h, d)
+    }
+
+    fn tile_from_samples<const F: usize>(&self, rows: &[&[f32; F]; TILE], x: &mut Tile<F>) {
+        dispatch!(self, tile_from_samples::<F>, rows, x)
+    }
+
+    fn dot_lanes(&self, lanes: &mut [f32; vector::LANES], x: &[f32], y: &[f32]) {
+        dispatch!(self, dot_lanes, lanes, x, y)
+    }
+
+    fn axpy(&self, y: &mut [f32], alpha: f32, x: &[f32]) {
+        dispatch!(self, axpy, y, alpha, x)
     }
 
     fn adam(&self, step: &AdamStep, p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]) {
