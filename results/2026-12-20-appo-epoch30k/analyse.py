@@ -6,7 +6,8 @@
 Writes table.md (APPO vs PDO per task and limit: final cost = mean of the last tenth of the
 epochs over 3 seeds, mean |J_c - b| over the second half, final return) and one Fig.-4-style SVG
 per task (cost over training per limit, limit dashed; APPO's σ in force and σ̄ below), and
-kappa0.3.md (APPO with [appo] noise_step = 0.3 beside the same PDO runs). The
+kappa0.3.md (APPO with [appo] noise_step = 0.3 beside the same PDO runs) and long.md (APPO,
+5 M steps, at the 0.7x limits of ball-circle and point-goal). The
 definitions, the table and the figure are those of ../2026-12-20-appo-precision/analyse.py (and
 of the 2026-12-15 attempt's script it imports); only the folder differs. Standard library only.
 """
@@ -45,8 +46,10 @@ def main():
         for limit, algos in by_limit.items():
             algos["pdo"] = data.get(task, {}).get(limit, {}).get("pdo", [])
     open(os.path.join(HERE, "kappa0.3.md"), "w").write(table(kappa))
-    print(open(os.path.join(HERE, "table.md")).read())
-    print(open(os.path.join(HERE, "kappa0.3.md")).read())
+    # 5 M steps at the tightest limits (long/, APPO only).
+    open(os.path.join(HERE, "long.md"), "w").write(table(groups("long")))
+    for name in ("table.md", "kappa0.3.md", "long.md"):
+        print(open(os.path.join(HERE, name)).read())
 
 
 if __name__ == "__main__":
