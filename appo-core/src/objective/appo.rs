@@ -112,8 +112,10 @@
 //! authors' code's 30 000 steps per epoch (3× the episodes behind each `J_c`, a third of the
 //! updates of λ); at 2 M steps, 3 seeds (`results/2026-12-20-appo-epoch30k/`): `ball-circle`
 //! 1.96, 0.95, 0.98·b, `point-goal` 1.48, 0.84, 1.01·b, `ant-run` (72.184, 103.12, 144.368)
-//! 1.00, 1.00, 0.98·b, mean |J_c − b| over the second half below PDO's at all nine limits. The tightest limits (0.7×) still end above the limit with λ rising
-//! (`ball-circle` at 2.1: λ 5.0–6.9 at 2 M steps, drifting ~0.1 per epoch). What did not help,
+//! 1.00, 1.00, 0.98·b, mean |J_c − b| over the second half below PDO's at all nine limits. The
+//! tightest limits (0.7×) still end above the limit with λ rising (`ball-circle` at 2.1: λ
+//! 5.0–6.9 at 2 M steps, drifting ~0.1 per epoch); at 5 M steps `point-goal` at 17.5 reaches
+//! 0.89·b and `ball-circle` at 2.1 1.23·b. What did not help,
 //! measured on the same grid: κ = 0.3 (faster drift, 3× the noise: 1.45, 0.89, 0.77·b and 0.86,
 //! 0.84, 1.04·b, lower returns), and a noise bound relative to λ (`κ·max(λ, 1)/SE`, seed 0 at
 //! 30 000 steps: 1.60, 1.38 and 1.18·b at 2.1, 3 and 25); without the unit bound on λ's step it
