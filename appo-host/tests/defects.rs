@@ -5,6 +5,9 @@ use std::fs;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::thread;
+use std::time::Duration;
 
 use appo_core::agent::{Agent, AgentConfig};
 use appo_core::blob::Deployed;
@@ -105,6 +108,31 @@ impl LongRun {
             .status()
             .unwrap();
         assert!(status.success());
+    }
+}
+
+impl LongRun {
+    /// Sends SIGINT and waits until the run says on stderr that it took it in (two SIGINTs sent
+    /// back to back can reach the process as one: the kernel does not queue them).
+    fn interrupt_and_wait_for_notice(&mut self) {
+        self.interrupt();
+        let stderr = self.child.stderr.take().unwrap();
+        let (tx, rx) = mpsc::channel();
+        thread::spawn(move || {
+            for line in BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                if line.contains("Ctrl-C again") {
+                    let _ = tx.send(line);
+                }
+            }
+        });
+        let notice = rx
+            .recv_timeout(Duration::from_secs(120))
+            .expect("no notice of the first Ctrl-C on stderr");
+        assert!(
+            notice.contains("stopping after this epoch's checkpoint"),
+            "{notice}"
+        );
     }
 }
 
@@ -443,21 +471,21 @@ fn a_config_file_on_resume_applies_over_the_runs_config() {
 fn an_interrupted_run_exits_with_status_130() {
     let out = scratch("sigint");
     let mut run = LongRun::start(&out);
-    run.interrupt();
+    run.interrupt_and_wait_for_notice();
     let status = run.child.wait().unwrap();
     assert_eq!(status.code(), Some(130));
     assert!(run.run_dir.join("checkpoint.bin").exists());
 }
 
 /// Defect 10: a second Ctrl-C ends the process at once, inside the epoch: no row or checkpoint
-/// of that epoch is written (an epoch here is 200 000 steps, seconds long, while the two
-/// signals arrive within milliseconds of the first epoch's line).
+/// of that epoch is written (an epoch here is 600 000 steps, about a second, while the second
+/// signal follows the first one's notice within milliseconds).
 #[test]
 fn a_second_interrupt_ends_the_process_inside_the_epoch() {
     let out = scratch("sigint-twice");
-    let mut run = LongRun::start_with(&out, "steps_per_epoch = 200000\n[update]\niterations = 1\n");
+    let mut run = LongRun::start_with(&out, "steps_per_epoch = 600000\n[update]\niterations = 1\n");
     let checkpoint = fs::read(run.run_dir.join("checkpoint.bin")).unwrap();
-    run.interrupt();
+    run.interrupt_and_wait_for_notice();
     run.interrupt();
     let status = run.child.wait().unwrap();
     assert_eq!(status.code(), Some(130));

@@ -23,13 +23,20 @@ pub(super) fn second_request(flag: &AtomicBool) -> bool {
     flag.swap(true, Ordering::SeqCst)
 }
 
-/// The Ctrl-C handler: the first asks for a stop after the current epoch's checkpoint; the
-/// second ends the process at once with [`INTERRUPTED_EXIT`] (the checkpoint on disk is whole:
-/// it is replaced by a rename).
+/// What the first Ctrl-C prints on stderr.
+pub const FIRST_INTERRUPT_NOTICE: &str =
+    "interrupted: stopping after this epoch's checkpoint (Ctrl-C again to stop at once)";
+
+/// The Ctrl-C handler (it runs on its own thread, not in signal context): the first asks for a
+/// stop after the current epoch's checkpoint and says so on stderr; the second ends the process
+/// at once with [`INTERRUPTED_EXIT`] (the checkpoint on disk is whole: it is replaced by a
+/// rename). Two signals sent before the first is taken in are one to the kernel, so a caller
+/// that means two waits for the notice before sending the second.
 pub fn interrupt() {
     if second_request(&STOP) {
         std::process::exit(INTERRUPTED_EXIT.into());
     }
+    eprintln!("{FIRST_INTERRUPT_NOTICE}");
 }
 
 #[cfg(test)]
