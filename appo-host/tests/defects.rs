@@ -109,9 +109,7 @@ impl LongRun {
             .unwrap();
         assert!(status.success());
     }
-}
 
-impl LongRun {
     /// Sends SIGINT and waits until the run says on stderr that it took it in (two SIGINTs sent
     /// back to back can reach the process as one: the kernel does not queue them).
     fn interrupt_and_wait_for_notice(&mut self) {
@@ -121,18 +119,13 @@ impl LongRun {
         thread::spawn(move || {
             for line in BufReader::new(stderr).lines() {
                 let Ok(line) = line else { break };
-                if line.contains("Ctrl-C again") {
+                if line == train::FIRST_INTERRUPT_NOTICE {
                     let _ = tx.send(line);
                 }
             }
         });
-        let notice = rx
-            .recv_timeout(Duration::from_secs(120))
+        rx.recv_timeout(Duration::from_secs(120))
             .expect("no notice of the first Ctrl-C on stderr");
-        assert!(
-            notice.contains("stopping after this epoch's checkpoint"),
-            "{notice}"
-        );
     }
 }
 

@@ -31,7 +31,7 @@ mod stop;
 pub use agent::{blob_bytes, deployed, fresh_agent, normalizer};
 pub use objectives::make_objective;
 pub use progress::Output;
-pub use stop::{INTERRUPTED_EXIT, interrupt, request_stop, stop_requested};
+pub use stop::{FIRST_INTERRUPT_NOTICE, INTERRUPTED_EXIT, interrupt, request_stop, stop_requested};
 
 use objectives::{objective_metrics, objective_state};
 use progress::{progress_bar, show_progress};
