@@ -298,6 +298,70 @@ fn status_tells_every_state() {
 }
 
 #[test]
+fn a_finished_cell_of_an_edited_plan_is_stale_and_kept() {
+    let dir = scratch("stale");
+    let plan = write_plan(&dir, "\"appo\"", 2, "");
+    let p = plan.to_str().unwrap();
+    let out = appo(&["sweep", "run", p, "--jobs", "2"]);
+    assert!(out.status.success(), "{}", text(&out));
+    let cell0 = dir.join("plan/bandit/appo/b1/s0");
+    let before = fs::read(cell0.join("metrics.csv")).unwrap();
+
+    // The epoch changes: both finished runs are now another configuration than the plan's.
+    fs::write(
+        &plan,
+        fs::read_to_string(&plan)
+            .unwrap()
+            .replace("steps_per_epoch = 400", "steps_per_epoch = 200"),
+    )
+    .unwrap();
+    assert_eq!(states(&plan), [State::Stale, State::Stale]);
+    let out = appo(&["sweep", "status", p]);
+    let report = text(&out);
+    assert!(report.contains("2 cells: 2 stale"), "{report}");
+    assert!(
+        report.contains("`steps_per_epoch` is 400 in the run, 200 asked"),
+        "{report}"
+    );
+
+    // Neither skipped as done nor trained over: the sweep fails on them and keeps their files.
+    let out = appo(&["sweep", "run", p, "--jobs", "2"]);
+    let log = text(&out);
+    assert!(!out.status.success(), "{log}");
+    assert!(log.contains("bandit/appo/b1/s0: STALE"), "{log}");
+    assert!(
+        log.contains("0 skipped (already done), 0 finished, 2 failed"),
+        "{log}"
+    );
+    let out = appo(&["sweep", "run", p, "--cell", "0"]);
+    assert!(!out.status.success());
+    assert!(
+        text(&out).contains("configuration mismatch"),
+        "{}",
+        text(&out)
+    );
+    assert_eq!(fs::read(cell0.join("metrics.csv")).unwrap(), before);
+    assert!(!cell0.join(status::FAILED_FILE).exists());
+
+    // Nor merged into the table, nor submitted to Slurm.
+    let out = appo(&["sweep", "table", p]);
+    assert!(!out.status.success());
+    assert!(text(&out).contains("no cell is done yet"), "{}", text(&out));
+    let out = appo(&["sweep", "submit", p, "--dry-run"]);
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("2 cell(s) not submitted"), "{log}");
+    assert!(log.contains("nothing to submit"), "{log}");
+
+    // Moved away, a stale cell runs again under the plan's settings.
+    fs::rename(&cell0, dir.join("old-s0")).unwrap();
+    let out = appo(&["sweep", "run", p, "--cell", "0"]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert_eq!(states(&plan), [State::Done, State::Stale]);
+    assert_eq!(untimed_rows(&cell0).len(), 4);
+}
+
+#[test]
 fn train_run_dir_creates_then_resumes_its_folder() {
     let dir = scratch("run-dir");
     let run = dir.join("fixed");

@@ -78,7 +78,11 @@ pub fn run_cell(
         Err(fs::TryLockError::Error(e)) => return Err(io_error(&dir.join(status::LOCK_FILE))(e)),
     }
     if dir.join(train::EVAL_FILE).exists() {
-        return Ok(CellOutcome::AlreadyDone);
+        // A finished run of another configuration is neither the cell's result nor overwritten.
+        return match status::staleness(&dir, cell) {
+            None => Ok(CellOutcome::AlreadyDone),
+            Some(e) => Err(e),
+        };
     }
     let failed = dir.join(FAILED_FILE);
     if failed.exists() {
@@ -180,6 +184,16 @@ pub fn run_local(
         let cell = &plan.cells[s.index];
         match s.state {
             State::Done => report.skipped.push(cell.id.clone()),
+            State::Stale => {
+                println!(
+                    "{}: STALE, finished with another configuration than the plan's; move its \
+                     folder away to run it again: {}",
+                    cell.id, s.note
+                );
+                report
+                    .failed
+                    .push((cell.id.clone(), format!("stale: {}", s.note)));
+            }
             State::Running => {
                 println!("{}: running in another process; left alone", cell.id);
                 report.unfinished.push(cell.id.clone());

@@ -34,7 +34,7 @@ pub struct SweepArgs {
 pub enum SweepCommand {
     /// Run the plan's unfinished cells here, N processes at a time (or one cell in this process).
     Run(RunArgs),
-    /// Say which cells are done, running, failed, interrupted or missing.
+    /// Say which cells are done, stale, running, failed, interrupted or missing.
     Status(PlanArg),
     /// Submit the unfinished cells to Slurm as one job array.
     Submit(SubmitArgs),
@@ -201,6 +201,14 @@ fn cmd_submit(args: &SubmitArgs) -> Result<(), Error> {
         dry_run: args.dry_run,
     };
     let s = slurm::submit(&current_exe()?, &plan, &options)?;
+    if !s.stale.is_empty() {
+        println!(
+            "{} cell(s) not submitted: finished with another configuration than the plan's \
+             (move their folders away to run them again; `appo sweep status` names the keys): {}",
+            s.stale.len(),
+            s.stale.join(", ")
+        );
+    }
     if !s.queued.is_empty() {
         println!(
             "{} cell(s) still queued or running from an earlier submission: {}",

@@ -41,6 +41,9 @@ pub struct Submission {
     pub cells: Vec<String>,
     /// Cells not submitted because an earlier submission still has them queued or running.
     pub queued: Vec<String>,
+    /// Cells not submitted because they finished with another configuration than the plan's
+    /// (see [`State::Stale`]): a job would only fail on them.
+    pub stale: Vec<String>,
     /// The job id `sbatch` gave (`None` for a dry run or an empty submission).
     pub job_id: Option<String>,
 }
@@ -157,8 +160,13 @@ pub fn submit(exe: &Path, plan: &Plan, options: &SubmitOptions) -> Result<Submis
     let queued_before = queued_cells(&slurm_dir);
     let mut cells = Vec::new();
     let mut queued = Vec::new();
+    let mut stale = Vec::new();
     for s in status::status(plan) {
-        if s.state == State::Done || s.state == State::Running {
+        if matches!(s.state, State::Done | State::Running) {
+            continue;
+        }
+        if s.state == State::Stale {
+            stale.push(s.id);
             continue;
         }
         if queued_before.contains(&s.id) {
@@ -172,6 +180,7 @@ pub fn submit(exe: &Path, plan: &Plan, options: &SubmitOptions) -> Result<Submis
             dir: None,
             cells,
             queued,
+            stale,
             job_id: None,
         });
     }
@@ -211,6 +220,7 @@ pub fn submit(exe: &Path, plan: &Plan, options: &SubmitOptions) -> Result<Submis
         dir: Some(dir),
         cells,
         queued,
+        stale,
         job_id,
     })
 }

@@ -1,7 +1,12 @@
-//! What each cell of a sweep is: done, running, failed, interrupted or missing, read from its run
-//! folder alone (so it works the same for cells run here and on a cluster's shared file system).
+//! What each cell of a sweep is: done, stale, running, failed, interrupted or missing, read from
+//! its run folder alone (so it works the same for cells run here and on a cluster's shared file
+//! system).
 //!
-//! - **done**: the folder has `eval.json`, which a run writes only once it reached its budget;
+//! - **done**: the folder has `eval.json`, which a run writes only once it reached its budget,
+//!   and its `config.toml` is the plan's configuration of the cell;
+//! - **stale**: finished, but with another configuration than the plan's (the plan was edited,
+//!   or a default changed since): neither skipped as done nor merged into the table, and never
+//!   overwritten; its note names every key that differs;
 //! - **running**: some process holds the lock on `sweep.lock` (an advisory `flock`, released by
 //!   the kernel when that process dies, so a killed run never looks like a running one);
 //! - **failed**: the last attempt ended with an error, kept in `sweep-failed.txt`;
@@ -12,10 +17,9 @@ use std::fs::{self, File, OpenOptions};
 use std::path::Path;
 
 use super::plan::{Cell, Plan};
-use crate::trainer::checkpoint;
-use crate::trainer::metrics;
-use crate::trainer::train::EVAL_FILE;
-use crate::trainer::{Error, io_error};
+use crate::trainer::cli::config_mismatch;
+use crate::trainer::train::{self, CONFIG_FILE, EVAL_FILE};
+use crate::trainer::{Error, checkpoint, folder, io_error, metrics};
 
 /// File a cell's runner holds locked while it trains.
 pub const LOCK_FILE: &str = "sweep.lock";
@@ -29,6 +33,8 @@ pub const LOG_FILE: &str = "sweep.log";
 pub enum State {
     /// Finished and evaluated.
     Done,
+    /// Finished, but trained with a configuration other than the plan's.
+    Stale,
     /// A process is training it now.
     Running,
     /// The last attempt failed (the message is in [`CellStatus::note`]).
@@ -41,8 +47,9 @@ pub enum State {
 
 impl State {
     /// Every state, in the order totals are printed.
-    pub const ALL: [State; 5] = [
+    pub const ALL: [State; 6] = [
         State::Done,
+        State::Stale,
         State::Running,
         State::Failed,
         State::Interrupted,
@@ -53,6 +60,7 @@ impl State {
     pub const fn name(self) -> &'static str {
         match self {
             State::Done => "done",
+            State::Stale => "stale",
             State::Running => "running",
             State::Failed => "failed",
             State::Interrupted => "interrupted",
@@ -74,7 +82,7 @@ pub struct CellStatus {
     pub epochs: u32,
     /// Epochs of its budget.
     pub total_epochs: u32,
-    /// The error of a failed cell (first line).
+    /// The error of a failed cell (first line), or what makes a stale one stale.
     pub note: String,
 }
 
@@ -106,12 +114,32 @@ fn metric_rows(dir: &Path) -> u32 {
         .map_or(0, |t| t.lines().count().saturating_sub(1) as u32)
 }
 
+/// Why the finished run in `dir` is not the plan's `cell`: every key of its `config.toml` that
+/// differs from the cell's resolved configuration, or why that file cannot be read. `None`
+/// when it is the cell's.
+pub fn staleness(dir: &Path, cell: &Cell) -> Option<Error> {
+    let stored = match folder::read_config(&dir.join(CONFIG_FILE)) {
+        Ok(c) => c,
+        Err(e) => return Some(e),
+    };
+    match train::resolve(cell.config.clone()) {
+        Ok(asked) => config_mismatch(dir, &stored, &asked),
+        Err(e) => Some(e),
+    }
+}
+
 /// The state of one cell of `plan`.
 pub fn cell_status(plan: &Plan, cell: &Cell) -> CellStatus {
     let dir = plan.dir(cell);
     let failed = fs::read_to_string(dir.join(FAILED_FILE)).ok();
+    let mut stale = None;
     let state = if dir.join(EVAL_FILE).exists() {
-        State::Done
+        stale = staleness(&dir, cell);
+        if stale.is_some() {
+            State::Stale
+        } else {
+            State::Done
+        }
     } else if locked(&dir) {
         State::Running
     } else if failed.is_some() {
@@ -134,6 +162,7 @@ pub fn cell_status(plan: &Plan, cell: &Cell) -> CellStatus {
                 .next()
                 .unwrap_or_default()
                 .to_owned(),
+            State::Stale => stale.map(|e| e.to_string()).unwrap_or_default(),
             _ => String::new(),
         },
     }
