@@ -229,7 +229,19 @@ fn status_tells_every_state() {
     );
 
     // 0 done, 1 stopped after 2 of 4 epochs, 2 held by another process, 3 never started.
-    assert!(appo(&["sweep", "run", p, "--cell", "0"]).status.success());
+    let out = appo(&["sweep", "run", p, "--cell", "0"]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("bandit/appo/b1/s0: Finished"),
+        "{}",
+        text(&out)
+    );
+    let out = appo(&["sweep", "run", p, "--cell", "0"]);
+    assert!(
+        text(&out).contains("bandit/appo/b1/s0: AlreadyDone"),
+        "{}",
+        text(&out)
+    );
     let out = appo(&[
         "sweep",
         "run",
@@ -240,6 +252,11 @@ fn status_tells_every_state() {
         "2",
     ]);
     assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("bandit/appo/b1/s1: Stopped"),
+        "{}",
+        text(&out)
+    );
     let busy = dir.join("plan/bandit/pdo/b1/s0");
     fs::create_dir_all(&busy).unwrap();
     let lock = status::lock_file(&busy).unwrap();
@@ -353,8 +370,16 @@ fn a_finished_cell_of_an_edited_plan_is_stale_and_kept() {
     assert!(log.contains("2 cell(s) not submitted"), "{log}");
     assert!(log.contains("nothing to submit"), "{log}");
 
-    // Moved away, a stale cell runs again under the plan's settings.
+    // Moved away, a stale cell is missing: submitted (here a dry run: the list, no sbatch) and
+    // run again under the plan's settings.
     fs::rename(&cell0, dir.join("old-s0")).unwrap();
+    let out = appo(&["sweep", "submit", p, "--dry-run"]);
+    let log = text(&out);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("1 cell(s) not submitted"), "{log}");
+    assert!(log.contains("1 cell(s); not submitted (dry run)"), "{log}");
+    let list = fs::read_to_string(dir.join("plan/slurm/1/cells.txt")).unwrap();
+    assert_eq!(list, "bandit/appo/b1/s0\n");
     let out = appo(&["sweep", "run", p, "--cell", "0"]);
     assert!(out.status.success(), "{}", text(&out));
     assert_eq!(states(&plan), [State::Done, State::Stale]);

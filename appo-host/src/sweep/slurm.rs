@@ -6,7 +6,8 @@
 //! such as a time-limit cancellation). A task runs `appo sweep run PLAN --cell ID` and appends its
 //! output to the cell's `sweep.log`, as a local sweep does; the run folders must be on a file
 //! system the nodes share. Cells that are done, running, or still queued by an earlier
-//! submission (asked of `squeue`) are not submitted again.
+//! submission (asked of `squeue`) are not submitted again, nor are stale ones (finished with
+//! another configuration: their jobs would only fail).
 
 use std::collections::BTreeSet;
 use std::fs;
