@@ -387,6 +387,33 @@ fn a_finished_cell_of_an_edited_plan_is_stale_and_kept() {
 }
 
 #[test]
+fn two_plans_with_one_out_share_their_common_cells() {
+    let dir = scratch("shared");
+    let plan = write_plan(&dir, "\"appo\"", 2, "");
+    let out = appo(&["sweep", "run", plan.to_str().unwrap(), "--cell", "1"]);
+    assert!(out.status.success(), "{}", text(&out));
+    // Another grid over the same folder: seeds 1 and 2, the bandit's own limit written out.
+    let other = dir.join("other.toml");
+    fs::write(
+        &other,
+        fs::read_to_string(&plan).unwrap().replace(
+            "seeds = [0, 1]",
+            "seeds = [1, 2]\nlimits = [1]\nout = \"plan\"",
+        ),
+    )
+    .unwrap();
+    assert_eq!(states(&other), [State::Done, State::Missing]);
+    let out = appo(&["sweep", "run", other.to_str().unwrap(), "--jobs", "1"]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("1 skipped (already done), 1 finished"),
+        "{}",
+        text(&out)
+    );
+    assert_eq!(states(&plan), [State::Missing, State::Done]);
+}
+
+#[test]
 fn train_run_dir_creates_then_resumes_its_folder() {
     let dir = scratch("run-dir");
     let run = dir.join("fixed");
