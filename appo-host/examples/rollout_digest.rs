@@ -52,7 +52,9 @@ impl TaskFn for Digest {
             hash.floats(&t.obs);
             hash.floats(&[t.reward]);
             hash.floats(&t.cost);
-            hash.word(u32::from(t.terminated) | u32::from(t.truncated) << 1 | u32::from(t.failed) << 2);
+            hash.word(
+                u32::from(t.terminated) | u32::from(t.truncated) << 1 | u32::from(t.failed) << 2,
+            );
             if t.terminated || t.truncated {
                 seed += 1;
                 episodes += 1;
