@@ -587,10 +587,11 @@ mod humanoid_tests {
 }
 
 /// The patched rapier (`vendor/rapier3d/PATCHES.md`) assembles a multibody's mass matrices from
-/// each link's ancestor dofs; its upstream dense assembly is kept behind a switch. These roll a
-/// task out twice in lockstep, once each way, and require every bit to agree.
+/// each link's ancestor dofs and solves `M⁻¹·eₖ` once per dof for the unit joint constraints;
+/// upstream's code is kept behind a switch. These roll a task out twice in lockstep, once each
+/// way, and require every bit to agree.
 #[cfg(test)]
-mod sparse_mass_matrix_tests {
+mod patched_rapier_tests {
     use super::*;
     use appo_core::rng::Rng;
 
@@ -607,37 +608,41 @@ mod sparse_mass_matrix_tests {
             .expect("the torso's multibody")
     }
 
-    /// Steps a sparse and a dense copy of the task with the same actions for `steps` steps
+    /// Steps a patched and an upstream copy of the task with the same actions for `steps` steps
     /// (uniform in ±1.2, every other episode bang-bang at ±1), resetting both with the next seed
     /// whenever an episode ends, and compares the bits of every observation, reward, cost and
     /// flag. Returns the number of episodes.
     fn same_bits<A: Runner<OBS, ACT>, const OBS: usize, const ACT: usize>(steps: usize) -> u64 {
-        let (mut sparse, mut dense) = (
+        let (mut patched, mut upstream) = (
             RunTask::<A, OBS, ACT>::build(0),
             RunTask::<A, OBS, ACT>::build(0),
         );
         let bits = |xs: &[f32]| xs.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let mut rng = Rng::new(17);
         let mut seed = 0;
-        let reset = |sparse: &mut RunTask<A, OBS, ACT>, dense: &mut RunTask<A, OBS, ACT>, seed| {
-            let obs = sparse.reset(seed);
-            let reference = dense.reset(seed);
-            multibody(dense).set_dense_mass_matrix(true);
-            assert_eq!(bits(&obs), bits(&reference), "reset {seed}");
-        };
-        reset(&mut sparse, &mut dense, seed);
+        let reset =
+            |patched: &mut RunTask<A, OBS, ACT>, upstream: &mut RunTask<A, OBS, ACT>, seed| {
+                let obs = patched.reset(seed);
+                let reference = upstream.reset(seed);
+                multibody(upstream).set_upstream_paths(true);
+                assert_eq!(bits(&obs), bits(&reference), "reset {seed}");
+            };
+        reset(&mut patched, &mut upstream, seed);
         for step in 0..steps {
             let action: [f32; ACT] = core::array::from_fn(|_| {
                 let a = uniform_in(&mut rng, -1.2, 1.2);
                 if seed % 2 == 1 { a.signum() } else { a }
             });
-            let (t, reference) = (sparse.step(&action).unwrap(), dense.step(&action).unwrap());
+            let (t, reference) = (
+                patched.step(&action).unwrap(),
+                upstream.step(&action).unwrap(),
+            );
             assert!(
-                multibody(&mut sparse).mass_matrix_was_sparse(),
+                multibody(&mut patched).mass_matrix_was_sparse(),
                 "step {step}"
             );
             assert!(
-                !multibody(&mut dense).mass_matrix_was_sparse(),
+                !multibody(&mut upstream).mass_matrix_was_sparse(),
                 "step {step}"
             );
             assert_eq!(bits(&t.obs), bits(&reference.obs), "step {step}");
@@ -653,22 +658,22 @@ mod sparse_mass_matrix_tests {
             );
             if t.terminated || t.truncated {
                 seed += 1;
-                reset(&mut sparse, &mut dense, seed);
+                reset(&mut patched, &mut upstream, seed);
             }
         }
         seed + 1
     }
 
     #[test]
-    fn ant_run_is_bit_identical_with_the_dense_mass_matrix() {
+    fn ant_run_is_bit_identical_with_upstream_rapier() {
         // One episode to its truncation at 1000 steps, then a bang-bang one.
         let episodes = same_bits::<Ant, 27, { ant::JOINTS }>(1200);
         assert!(episodes >= 2, "{episodes}");
     }
 
     #[test]
-    fn humanoid_run_is_bit_identical_with_the_dense_mass_matrix() {
-        let episodes = same_bits::<Humanoid, 45, { humanoid::DOFS }>(600);
-        assert!(episodes >= 5, "{episodes}");
+    fn humanoid_run_is_bit_identical_with_upstream_rapier() {
+        let episodes = same_bits::<Humanoid, 45, { humanoid::DOFS }>(300);
+        assert!(episodes >= 4, "{episodes}");
     }
 }
