@@ -585,3 +585,95 @@ mod humanoid_tests {
         );
     }
 }
+
+/// The patched rapier (`vendor/rapier3d/PATCHES.md`) assembles a multibody's mass matrices from
+/// each link's ancestor dofs and solves `M⁻¹·eₖ` once per dof for the unit joint constraints;
+/// upstream's code is kept behind a switch. These roll a task out twice in lockstep, once each
+/// way, and require every bit to agree.
+#[cfg(test)]
+mod patched_rapier_tests {
+    use super::*;
+    use appo_core::rng::Rng;
+
+    /// The body's multibody (rooted at the torso).
+    fn multibody<A: Runner<OBS, ACT>, const OBS: usize, const ACT: usize>(
+        env: &mut RunTask<A, OBS, ACT>,
+    ) -> &mut Multibody {
+        let joints = &mut env.world.multibody_joints;
+        let link = *joints
+            .rigid_body_link(env.body.torso())
+            .expect("the torso is a multibody link");
+        joints
+            .get_multibody_mut(link.multibody)
+            .expect("the torso's multibody")
+    }
+
+    /// Steps a patched and an upstream copy of the task with the same actions for `steps` steps
+    /// (uniform in ±1.2, every other episode bang-bang at ±1), resetting both with the next seed
+    /// whenever an episode ends, and compares the bits of every observation, reward, cost and
+    /// flag. Returns the number of episodes.
+    fn same_bits<A: Runner<OBS, ACT>, const OBS: usize, const ACT: usize>(steps: usize) -> u64 {
+        let (mut patched, mut upstream) = (
+            RunTask::<A, OBS, ACT>::build(0),
+            RunTask::<A, OBS, ACT>::build(0),
+        );
+        let bits = |xs: &[f32]| xs.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut rng = Rng::new(17);
+        let mut seed = 0;
+        let reset =
+            |patched: &mut RunTask<A, OBS, ACT>, upstream: &mut RunTask<A, OBS, ACT>, seed| {
+                let obs = patched.reset(seed);
+                let reference = upstream.reset(seed);
+                multibody(upstream).set_upstream_paths(true);
+                assert_eq!(bits(&obs), bits(&reference), "reset {seed}");
+            };
+        reset(&mut patched, &mut upstream, seed);
+        for step in 0..steps {
+            let action: [f32; ACT] = core::array::from_fn(|_| {
+                let a = uniform_in(&mut rng, -1.2, 1.2);
+                if seed % 2 == 1 { a.signum() } else { a }
+            });
+            let (t, reference) = (
+                patched.step(&action).unwrap(),
+                upstream.step(&action).unwrap(),
+            );
+            assert!(
+                multibody(&mut patched).mass_matrix_was_sparse(),
+                "step {step}"
+            );
+            assert!(
+                !multibody(&mut upstream).mass_matrix_was_sparse(),
+                "step {step}"
+            );
+            assert_eq!(bits(&t.obs), bits(&reference.obs), "step {step}");
+            assert_eq!(
+                t.reward.to_bits(),
+                reference.reward.to_bits(),
+                "step {step}"
+            );
+            assert_eq!(bits(&t.cost), bits(&reference.cost), "step {step}");
+            assert_eq!(
+                (t.terminated, t.truncated, t.failed),
+                (reference.terminated, reference.truncated, reference.failed)
+            );
+            if t.terminated || t.truncated {
+                seed += 1;
+                reset(&mut patched, &mut upstream, seed);
+            }
+        }
+        seed + 1
+    }
+
+    #[test]
+    fn ant_run_is_bit_identical_with_upstream_rapier() {
+        // One episode to its truncation at 1000 steps, then a bang-bang one.
+        let episodes = same_bits::<Ant, 27, { ant::JOINTS }>(1200);
+        assert!(episodes >= 2, "{episodes}");
+    }
+
+    #[test]
+    fn humanoid_run_is_bit_identical_with_upstream_rapier() {
+        let episodes = same_bits::<Humanoid, 45, { humanoid::DOFS }>(300);
+        assert!(episodes >= 4, "{episodes}");
+    }
+}
