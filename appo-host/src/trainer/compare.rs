@@ -105,6 +105,12 @@ pub struct Comparison {
     pub csv: String,
 }
 
+/// A limit as the configuration wrote it: limits are `f32`, so `103.12` and not the
+/// `103.12000274658203` of its widening to `f64`.
+fn limit_text(limit: f64) -> String {
+    format!("{}", limit as f32)
+}
+
 /// What a run is grouped by: task, cost limit (its bits), algorithm.
 fn group_key(run: &Run) -> (&str, u32, &'static str) {
     (
@@ -175,7 +181,7 @@ pub fn summarise(runs: &[Run]) -> Comparison {
     md.push('\n');
     for (task, limit) in &settings {
         let key = (task.as_str(), limit.to_bits());
-        let _ = write!(md, "| {} ({limit}) |", markdown_text(task));
+        let _ = write!(md, "| {} ({}) |", markdown_text(task), limit_text(*limit));
         for a in &algos {
             match entries.iter().find(|e| setting(e) == key && &e.algo == a) {
                 Some(e) => {
@@ -207,7 +213,7 @@ pub fn summarise(runs: &[Run]) -> Comparison {
             e.ret.1,
             e.cost.0,
             e.cost.1,
-            e.cost_limit,
+            limit_text(e.cost_limit),
             e.satisfies,
             e.best
         );
@@ -276,7 +282,7 @@ pub fn panels(runs: &[Run], comparison: &Comparison) -> Vec<Panel> {
     let mut panels = Vec::new();
     for (task, limit) in &settings {
         let name = if several_limits(task) {
-            format!("{task} (limit {limit})")
+            format!("{task} (limit {})", limit_text(*limit))
         } else {
             task.clone()
         };
@@ -452,6 +458,26 @@ mod tests {
             }
             assert_eq!(panels(&order, &c).len(), 4);
         }
+    }
+
+    #[test]
+    fn limits_are_written_as_configured() {
+        let mut r = run(Algo::Appo, 0, 1.0, 3.0);
+        r.config.cost_limit = Some(103.12f32.into());
+        let c = summarise(&[r.clone()]);
+        assert!(c.markdown.contains("(103.12) |"), "{}", c.markdown);
+        assert!(c.csv.contains(",103.12,"), "{}", c.csv);
+        let mut other = r.clone();
+        other.config.cost_limit = Some(60f32.into());
+        let both = [r, other];
+        let names: Vec<String> = panels(&both, &summarise(&both))
+            .iter()
+            .map(|p| p.title.clone())
+            .collect();
+        assert!(
+            names.iter().any(|n| n.contains("(limit 103.12)")),
+            "{names:?}"
+        );
     }
 
     #[test]
