@@ -1,7 +1,7 @@
 //! The core's tile kernels compiled for this CPU's widest vector unit, chosen at run time.
 //!
 //! The binary is built for the x86-64 baseline (SSE2), so it starts on any x86-64 machine. The
-//! core's kernels (`Dense`'s tile methods, tanh and its derivative on a tile, Adam's step on a
+//! core's kernels (`Dense`'s tile methods, the forward-mode tangent of the trust-region methods, tanh and its derivative on a tile, Adam's step on a
 //! tensor) are generic and `#[inline(always)]`: here they are instantiated inside functions
 //! compiled for AVX2 + FMA and for AVX-512, next to the core's baseline copy (`Portable`), and
 //! [`Detected`] calls the widest copy the CPU has (`is_x86_feature_detected!`, once, at
@@ -30,7 +30,9 @@
 
 use std::marker::PhantomData;
 
-use appo_core::nn::{AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, TILE, Tile, vector};
+use appo_core::nn::{
+    AdamStep, Dense, Kernels, MulAdd, PORTABLE, Portable, Separate, TILE, Tile, vector,
+};
 
 #[cfg(target_arch = "x86_64")]
 mod transpose;
@@ -185,6 +187,17 @@ macro_rules! compiled_for {
             }
 
             #[target_feature(enable = $features)]
+            pub(super) fn dense_tangent<A: MulAdd, const I: usize, const O: usize>(
+                layer: &Dense<I, O>,
+                dir: &Dense<I, O>,
+                x: &Tile<I>,
+                dx: &Tile<I>,
+                dy: &mut Tile<O>,
+            ) {
+                layer.tangent_tile_by::<A, $block>(dir, x, dx, dy);
+            }
+
+            #[target_feature(enable = $features)]
             pub(super) fn tanh<const F: usize>(tile: &mut Tile<F>) {
                 PORTABLE.tanh(tile);
             }
@@ -270,6 +283,15 @@ macro_rules! dispatch {
 }
 
 impl<A: MulAdd> Kernels for Detected<A> {
+    type SeparateRounding = Detected<Separate>;
+
+    fn separate_rounding(&self) -> Detected<Separate> {
+        Detected {
+            level: self.level,
+            rounding: PhantomData,
+        }
+    }
+
     fn dense_forward<const I: usize, const O: usize>(
         &self,
         layer: &Dense<I, O>,
@@ -296,6 +318,17 @@ impl<A: MulAdd> Kernels for Detected<A> {
         dx: &mut Tile<I>,
     ) {
         dispatch!(self, dense_backward_input::<A, I, O>, layer, dy, dx)
+    }
+
+    fn dense_tangent<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        dir: &Dense<I, O>,
+        x: &Tile<I>,
+        dx: &Tile<I>,
+        dy: &mut Tile<O>,
+    ) {
+        dispatch!(self, dense_tangent::<A, I, O>, layer, dir, x, dx, dy)
     }
 
     fn tanh<const F: usize>(&self, tile: &mut Tile<F>) {

@@ -1,13 +1,16 @@
 //! Every compiled copy of the kernels this CPU runs gives the same bits: for each rounding, the
 //! weights and optimiser state after full updates, the update's losses, and the trained
 //! policy's actions on a tile are compared bit for bit across the copies (`Level::available`),
-//! and the host's hardware fused rounding against the core's software `Fused`.
+//! and the host's hardware fused rounding against the core's software `Fused`. The
+//! trust-region step (CPO) runs each copy's separate rounding whatever the copy's own: its policy
+//! has the portable copy's bits under both roundings.
 
 use appo_core::agent::{Agent, AgentConfig};
 use appo_core::nn::{Fused, Kernels, MlpCache, MulAdd, Parameters, Portable, Separate, TILE};
-use appo_core::objective::{Appo, AppoConfig, CostEstimate};
+use appo_core::objective::{Appo, AppoConfig, CostEstimate, Cpo, Objective};
 use appo_core::rng::Rng;
 use appo_core::rollout::{Sample, synthetic};
+use appo_core::trust_region::TrustRegionConfig;
 use appo_core::update::{Sequential, UpdateConfig, UpdateStats, WorkspaceBuf, update_with};
 use appo_host::kernels::{Detected, HardwareFused, Level};
 
@@ -55,11 +58,16 @@ fn stat_bits(stats: &UpdateStats<1>) -> Vec<u32> {
     .to_vec()
 }
 
-/// Three updates (3 epochs of minibatch 64, the last one a partial tile) on `kernels`.
+/// Three APPO updates (3 epochs of minibatch 64, the last one a partial tile) on `kernels`.
 fn train<K: Kernels>(kernels: &K) -> Outcome {
+    let mut objective = Appo::<1>::new(AppoConfig::default()).expect("default config");
+    train_with(kernels, &mut objective)
+}
+
+/// Three updates of `objective` on `kernels`.
+fn train_with<K: Kernels>(kernels: &K, objective: &mut dyn Objective<1>) -> Outcome {
     let mut agent = Box::new(TestAgent::new(&AgentConfig::default(), 11));
     let samples = rollout(&agent);
-    let mut objective = Appo::<1>::new(AppoConfig::default()).expect("default config");
     let config = UpdateConfig {
         epochs: 3,
         minibatch: 64,
@@ -70,7 +78,7 @@ fn train<K: Kernels>(kernels: &K) -> Outcome {
         limit: [25.0],
         horizon: 1000.0,
     };
-    let mut memory = WorkspaceBuf::<OBS, H, ACT, 1>::new(N, config.minibatch);
+    let mut memory = WorkspaceBuf::<OBS, H, ACT, 1>::for_objective(N, config.minibatch, objective);
     let mut rng = Rng::new(5);
     let mut stats = Vec::new();
     for _ in 0..3 {
@@ -78,7 +86,7 @@ fn train<K: Kernels>(kernels: &K) -> Outcome {
             &Sequential,
             kernels,
             &mut agent,
-            &mut objective,
+            objective,
             &samples,
             &costs,
             &config,
@@ -135,4 +143,35 @@ fn every_kernel_copy_gives_the_same_bits() {
     // The two roundings are different computations: had the fused copies fallen back to
     // separate rounding (or the reverse), these would agree.
     assert_ne!(separate.state, fused.state);
+}
+
+/// The policy after three CPO updates (conjugate gradient on the Fisher, line search).
+fn cpo_policy<K: Kernels>(kernels: &K) -> Vec<u32> {
+    let mut objective = Cpo::<1>::new(TrustRegionConfig::cpo(ACT)).expect("CPO's defaults");
+    let outcome = train_with(kernels, &mut objective);
+    let mut policy = Vec::new();
+    bits(
+        &TestAgent::new(&AgentConfig::default(), 11).policy,
+        &mut policy,
+    );
+    let moved = outcome.state[..policy.len()].to_vec();
+    // The trust-region step must have moved the policy for the comparison to mean anything.
+    assert_ne!(moved, policy, "CPO left the policy where it was");
+    moved
+}
+
+#[test]
+fn the_trust_region_step_has_the_portable_bits_on_every_copy_and_rounding() {
+    let want = cpo_policy(&Portable::<Separate>::new());
+    assert_eq!(
+        cpo_policy(&Portable::<Fused>::new()),
+        want,
+        "portable fused"
+    );
+    for level in Level::available() {
+        let separate = Detected::<Separate>::at(level).expect("an available level");
+        assert_eq!(cpo_policy(&separate), want, "{} separate", level.name());
+        let fused = Detected::<HardwareFused>::at(level).expect("an available level");
+        assert_eq!(cpo_policy(&fused), want, "{} fused", level.name());
+    }
 }

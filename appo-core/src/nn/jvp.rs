@@ -5,68 +5,80 @@
 //! the rate `ẏ = c + V x + W ẋ`; tanh turns a tangent `ṫ` into `(1 − h²) ⊙ ṫ` with `h` its
 //! output. The trust-region methods need `J v` for the Fisher-vector product `Jᵀ D J v`
 //! (`trust_region::fisher`): one forward-mode pass here, then the existing backward pass.
+//! [`Dense::tangent_tile`] is a kernel like the layer's forward pass ([`Kernels::dense_tangent`]),
+//! so a host runs it in its wide copies.
 
-use super::mlp::tanh_backward;
-use super::{Dense, Mlp, MlpCache, Separate, TILE, Tile};
+use super::{Dense, Kernels, Mlp, MlpCache, MulAdd, PORTABLE, TILE, Tile};
 
 /// Outputs that share one pass over the inputs (as in the dense forward pass).
 const BLOCK: usize = 4;
 
-/// `dy[o][t] = dir.b[o] + Σ_k dir.W[o][k]·x[k][t] + Σ_k W[o][k]·dx[k][t]`: the bias, then the
-/// direction's weights in `k` order, then the layer's weights in `k` order.
-fn dense_tangent<const I: usize, const O: usize>(
-    layer: &Dense<I, O>,
-    dir: &Dense<I, O>,
-    x: &Tile<I>,
-    dx: &Tile<I>,
-    dy: &mut Tile<O>,
-) {
-    let mut o = 0;
-    while o + BLOCK <= O {
-        dense_tangent_rows::<BLOCK, I, O>(layer, dir, x, dx, o, dy);
-        o += BLOCK;
+impl<const I: usize, const O: usize> Dense<I, O> {
+    /// [`Dense::tangent_tile_by`] with the default block.
+    #[inline(always)]
+    pub fn tangent_tile<A: MulAdd>(&self, dir: &Self, x: &Tile<I>, dx: &Tile<I>, dy: &mut Tile<O>) {
+        self.tangent_tile_by::<A, BLOCK>(dir, x, dx, dy);
     }
-    while o < O {
-        dense_tangent_rows::<1, I, O>(layer, dir, x, dx, o, dy);
-        o += 1;
-    }
-}
 
-/// Rows `o..o + R` of [`dense_tangent`]: `R` independent accumulators share each input row.
-fn dense_tangent_rows<const R: usize, const I: usize, const O: usize>(
-    layer: &Dense<I, O>,
-    dir: &Dense<I, O>,
-    x: &Tile<I>,
-    dx: &Tile<I>,
-    o: usize,
-    dy: &mut Tile<O>,
-) {
-    let mut acc = [[0.0f32; TILE]; R];
-    for b in 0..R {
-        acc[b] = [dir.bias[o + b]; TILE];
+    /// The layer's tangent on a tile, `dy[o][t] = dir.b[o] + Σ_k dir.W[o][k]·x[k][t] +
+    /// Σ_k W[o][k]·dx[k][t]`: the bias, then the direction's weights in `k` order, then the
+    /// layer's in `k` order, each term added by `A`. `R` outputs share each input row (what is
+    /// left, [`BLOCK`] and then one at a time); the blocking changes no bit, each output's sum
+    /// keeps its order.
+    #[inline(always)]
+    pub fn tangent_tile_by<A: MulAdd, const R: usize>(
+        &self,
+        dir: &Self,
+        x: &Tile<I>,
+        dx: &Tile<I>,
+        dy: &mut Tile<O>,
+    ) {
+        let mut o = 0;
+        while o + R <= O {
+            self.tangent_rows::<A, R>(dir, x, dx, o, dy);
+            o += R;
+        }
+        while R > BLOCK && o + BLOCK <= O {
+            self.tangent_rows::<A, BLOCK>(dir, x, dx, o, dy);
+            o += BLOCK;
+        }
+        while o < O {
+            self.tangent_rows::<A, 1>(dir, x, dx, o, dy);
+            o += 1;
+        }
     }
-    for (weights, input) in [(dir, x), (layer, dx)] {
-        for k in 0..I {
-            let xk = &input[k];
-            for b in 0..R {
-                let w = weights.weight[o + b][k];
-                for t in 0..TILE {
-                    acc[b][t] += w * xk[t];
+
+    /// Rows `o..o + R` of [`Dense::tangent_tile_by`]: `R` independent accumulators.
+    #[inline(always)]
+    fn tangent_rows<A: MulAdd, const R: usize>(
+        &self,
+        dir: &Self,
+        x: &Tile<I>,
+        dx: &Tile<I>,
+        o: usize,
+        dy: &mut Tile<O>,
+    ) {
+        let mut acc = [[0.0f32; TILE]; R];
+        for b in 0..R {
+            acc[b] = [dir.bias[o + b]; TILE];
+        }
+        for (weights, input) in [(dir, x), (self, dx)] {
+            for k in 0..I {
+                let xk = &input[k];
+                for b in 0..R {
+                    let w = weights.weight[o + b][k];
+                    for t in 0..TILE {
+                        acc[b][t] = A::mul_add(w, xk[t], acc[b][t]);
+                    }
                 }
             }
         }
+        dy[o..o + R].copy_from_slice(&acc);
     }
-    dy[o..o + R].copy_from_slice(&acc);
 }
 
 impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
-    /// Forward-mode product of one tile: writes into `dy` the directional derivative of the
-    /// outputs along `direction` (a parameter change of the same shape),
-    /// `dy[·][t] = d/dε y(θ + ε·direction; x_t)` at ε = 0, for every sample of the tile.
-    /// `cache` must hold [`Mlp::forward_tile`] of `x` at these parameters. The inputs are data,
-    /// so the first layer's tangent is `c₁ + V₁ x` (the direction's own forward pass); every sum
-    /// keeps the fixed order of [`dense_tangent`], so the result has the same bits for a sample
-    /// wherever in a tile it sits.
+    /// [`Mlp::jvp_tile_with`] on the [`PORTABLE`] kernels.
     pub fn jvp_tile(
         &self,
         direction: &Self,
@@ -74,13 +86,31 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
         cache: &MlpCache<H, O>,
         dy: &mut Tile<O>,
     ) {
+        self.jvp_tile_with(&PORTABLE, direction, x, cache, dy);
+    }
+
+    /// Forward-mode product of one tile on `kernels`: writes into `dy` the directional
+    /// derivative of the outputs along `direction` (a parameter change of the same shape),
+    /// `dy[·][t] = d/dε y(θ + ε·direction; x_t)` at ε = 0, for every sample of the tile.
+    /// `cache` must hold the forward pass of `x` at these parameters. The inputs are data, so
+    /// the first layer's tangent is `c₁ + V₁ x` (the direction's own forward pass); every sum
+    /// keeps the fixed order of [`Dense::tangent_tile_by`], so the result has the same bits for a
+    /// sample wherever in a tile it sits, and on every copy of kernels with the same rounding.
+    pub fn jvp_tile_with<K: Kernels>(
+        &self,
+        kernels: &K,
+        direction: &Self,
+        x: &Tile<I>,
+        cache: &MlpCache<H, O>,
+        dy: &mut Tile<O>,
+    ) {
         let mut d1 = [[0.0; TILE]; H];
-        direction.l1.forward_tile::<Separate>(x, &mut d1);
-        tanh_backward(&cache.h1, &mut d1);
+        kernels.dense_forward(&direction.l1, x, &mut d1);
+        kernels.tanh_backward(&cache.h1, &mut d1);
         let mut d2 = [[0.0; TILE]; H];
-        dense_tangent(&self.l2, &direction.l2, &cache.h1, &d1, &mut d2);
-        tanh_backward(&cache.h2, &mut d2);
-        dense_tangent(&self.l3, &direction.l3, &cache.h2, &d2, dy);
+        kernels.dense_tangent(&self.l2, &direction.l2, &cache.h1, &d1, &mut d2);
+        kernels.tanh_backward(&cache.h2, &mut d2);
+        kernels.dense_tangent(&self.l3, &direction.l3, &cache.h2, &d2, dy);
     }
 }
 

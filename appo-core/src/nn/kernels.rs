@@ -17,6 +17,13 @@ use super::{Dense, MulAdd, Separate, TILE, Tile, tile_from_samples, vector};
 
 /// The kernels the networks and Adam call.
 pub trait Kernels: Sync {
+    /// This copy of the kernels with [`Separate`] rounding.
+    type SeparateRounding: Kernels;
+
+    /// This copy of the kernels with [`Separate`] rounding: the trust-region step's (see
+    /// `update::update_with`).
+    fn separate_rounding(&self) -> Self::SeparateRounding;
+
     /// [`Dense::forward_tile`].
     fn dense_forward<const I: usize, const O: usize>(
         &self,
@@ -40,6 +47,16 @@ pub trait Kernels: Sync {
         layer: &Dense<I, O>,
         dy: &Tile<O>,
         dx: &mut Tile<I>,
+    );
+
+    /// [`Dense::tangent_tile`]: a layer's forward-mode product on a tile.
+    fn dense_tangent<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        dir: &Dense<I, O>,
+        x: &Tile<I>,
+        dx: &Tile<I>,
+        dy: &mut Tile<O>,
     );
 
     /// `tanh` of every value of a tile.
@@ -90,6 +107,12 @@ impl<A> Default for Portable<A> {
 pub const PORTABLE: Portable<Separate> = Portable::new();
 
 impl<A: MulAdd> Kernels for Portable<A> {
+    type SeparateRounding = Portable<Separate>;
+
+    fn separate_rounding(&self) -> Portable<Separate> {
+        PORTABLE
+    }
+
     #[inline(always)]
     fn dense_forward<const I: usize, const O: usize>(
         &self,
@@ -119,6 +142,18 @@ impl<A: MulAdd> Kernels for Portable<A> {
         dx: &mut Tile<I>,
     ) {
         layer.backward_input::<A>(dy, dx);
+    }
+
+    #[inline(always)]
+    fn dense_tangent<const I: usize, const O: usize>(
+        &self,
+        layer: &Dense<I, O>,
+        dir: &Dense<I, O>,
+        x: &Tile<I>,
+        dx: &Tile<I>,
+        dy: &mut Tile<O>,
+    ) {
+        layer.tangent_tile::<A>(dir, x, dx, dy);
     }
 
     #[inline(always)]

@@ -17,7 +17,7 @@
 //! (`cg_damping`) is added to both, as OmniSafe's `_fvp` returns `Fv + δv`.
 
 use crate::math;
-use crate::nn::{MlpCache, Parameters, TILE, Tile, vector};
+use crate::nn::{Kernels, MlpCache, PORTABLE, Parameters, Portable, Separate, TILE, Tile, vector};
 use crate::policy::GaussianPolicy;
 
 /// Why a [`Fisher`] operator could not be built.
@@ -59,8 +59,16 @@ impl core::error::Error for FisherError {}
 
 /// `v ↦ (F + δI) v` at the policy `θ_old` on a batch of observations: the operator conjugate
 /// gradient inverts. Building it runs the mean network forward once over the batch and keeps the
-/// activations; each [`Fisher::apply`] is then one forward-mode and one backward pass per tile.
-pub struct Fisher<'a, const OBS: usize, const H: usize, const ACT: usize> {
+/// activations; each [`Fisher::apply`] is then one forward-mode and one backward pass per tile,
+/// on the kernels `K` ([`PORTABLE`] unless built by [`Fisher::new_with`]).
+pub struct Fisher<
+    'a,
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    K: Kernels = Portable<Separate>,
+> {
+    kernels: &'a K,
     policy: &'a GaussianPolicy<OBS, H, ACT>,
     inputs: &'a [Tile<OBS>],
     caches: &'a [MlpCache<H, ACT>],
@@ -73,6 +81,23 @@ impl<'a, const OBS: usize, const H: usize, const ACT: usize> Fisher<'a, OBS, H, 
     /// filled as by `update::gather`, zero-padded or not: lanes past `samples` are ignored), with
     /// damping `damping`. `caches` (at least one per tile) receives the forward activations.
     pub fn new(
+        policy: &'a GaussianPolicy<OBS, H, ACT>,
+        inputs: &'a [Tile<OBS>],
+        samples: usize,
+        damping: f32,
+        caches: &'a mut [MlpCache<H, ACT>],
+    ) -> Result<Self, FisherError> {
+        Fisher::new_with(&PORTABLE, policy, inputs, samples, damping, caches)
+    }
+}
+
+impl<'a, const OBS: usize, const H: usize, const ACT: usize, K: Kernels>
+    Fisher<'a, OBS, H, ACT, K>
+{
+    /// [`Fisher::new`], with the passes run by `kernels`: the same bits on every copy of
+    /// kernels with the same rounding.
+    pub fn new_with(
+        kernels: &'a K,
         policy: &'a GaussianPolicy<OBS, H, ACT>,
         inputs: &'a [Tile<OBS>],
         samples: usize,
@@ -96,9 +121,10 @@ impl<'a, const OBS: usize, const H: usize, const ACT: usize> Fisher<'a, OBS, H, 
             }
         }
         for (x, cache) in inputs[..tiles].iter().zip(caches.iter_mut()) {
-            policy.mean.forward_tile(x, cache);
+            policy.mean.forward_tile_with(kernels, x, cache);
         }
         Ok(Self {
+            kernels,
             policy,
             inputs: &inputs[..tiles],
             caches: &caches[..tiles],
@@ -123,7 +149,9 @@ impl<'a, const OBS: usize, const H: usize, const ACT: usize> Fisher<'a, OBS, H, 
         for (tile, (x, cache)) in self.inputs.iter().zip(self.caches).enumerate() {
             let n = (self.samples - tile * TILE).min(TILE);
             let mut u = [[0.0; TILE]; ACT];
-            self.policy.mean.jvp_tile(&v.mean, x, cache, &mut u);
+            self.policy
+                .mean
+                .jvp_tile_with(self.kernels, &v.mean, x, cache, &mut u);
             for (row, &w) in u.iter_mut().zip(&weight) {
                 for (t, value) in row.iter_mut().enumerate() {
                     // The backward pass wants zero cotangents on the padding lanes.
@@ -132,7 +160,7 @@ impl<'a, const OBS: usize, const H: usize, const ACT: usize> Fisher<'a, OBS, H, 
             }
             self.policy
                 .mean
-                .backward_tile(x, cache, &u, n, &mut out.mean, None);
+                .backward_tile_with(self.kernels, x, cache, &u, n, &mut out.mean, None);
         }
         for j in 0..ACT {
             out.log_std[j] = 2.0 * v.log_std[j];

@@ -130,7 +130,10 @@ pub fn update<const OBS: usize, const H: usize, const ACT: usize, const M: usize
 /// epochs and the trust-region step) given to `join`, and the networks' tile kernels run by
 /// `kernels`. The result does not depend on how `join` schedules them, nor on which compiled
 /// copy of the kernels runs; it depends on their rounding ([`crate::nn::MulAdd`]). The
-/// trust-region step runs the [`PORTABLE`] kernels.
+/// trust-region step runs the same copy with [`crate::nn::Separate`] rounding
+/// ([`Kernels::separate_rounding`]), whatever the rounding of the rest: the bits of the
+/// [`PORTABLE`] kernels it ran on before it had wide copies, so that the trust-region runs
+/// under `results/` still reproduce.
 #[allow(clippy::too_many_arguments)]
 pub fn update_with<
     J: Join,
@@ -234,6 +237,7 @@ pub fn update_with<
                 },
                 || {
                     trust_region::step(
+                        &kernels.separate_rounding(),
                         policy,
                         &old_log_std,
                         method,

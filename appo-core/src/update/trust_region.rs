@@ -25,7 +25,7 @@
 use super::policy::clamp_log_std;
 use super::{UpdateConfig, UpdateError, gather};
 use crate::nn::vector::{axpy, copy, dot};
-use crate::nn::{MlpCache, Parameters, TILE, Tile};
+use crate::nn::{Kernels, MlpCache, Parameters, TILE, Tile};
 use crate::objective::{
     CostEstimate, Objective, PolicyLoss, SampleGrad, SampleTerms, StepInputs, StepPlan,
     TrustRegionObjective, ratio,
@@ -80,7 +80,14 @@ struct Evaluation<const M: usize> {
 /// `old_log_std`) on `samples`; see the module's doc. `work` must have passed
 /// `check_workspace` for this batch and `objective`'s settings.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn step<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+pub(super) fn step<
+    K: Kernels,
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+>(
+    kernels: &K,
     policy: &mut GaussianPolicy<OBS, H, ACT>,
     old_log_std: &[f32; ACT],
     objective: &dyn TrustRegionObjective<M>,
@@ -118,6 +125,7 @@ pub(super) fn step<const OBS: usize, const H: usize, const ACT: usize, const M: 
     // 1–2: surrogates and gradients at θ_old.
     let objective_loss: &dyn Objective<M> = objective;
     let before = evaluate(
+        kernels,
         policy,
         old_log_std,
         objective_loss,
@@ -129,12 +137,22 @@ pub(super) fn step<const OBS: usize, const H: usize, const ACT: usize, const M: 
         &mut v.tile,
         &mut v.cache,
     );
-    gradients(policy, samples, terms, sample_grads, constrained, config, v);
+    gradients(
+        kernels,
+        policy,
+        samples,
+        terms,
+        sample_grads,
+        constrained,
+        config,
+        v,
+    );
 
     // 3: directions and products, with the Fisher at θ_old.
     let fisher_n = settings.fisher_samples(n);
     gather_strided(samples, settings.fvp_sample_freq, fisher_n, fisher_inputs);
-    let fisher = Fisher::new(
+    let fisher = Fisher::new_with(
+        kernels,
         policy,
         fisher_inputs,
         fisher_n,
@@ -204,6 +222,7 @@ pub(super) fn step<const OBS: usize, const H: usize, const ACT: usize, const M: 
             axpy(policy, fraction, &v.step);
             clamp_log_std(policy, config);
             last = evaluate(
+                kernels,
                 policy,
                 old_log_std,
                 objective_loss,
@@ -250,7 +269,8 @@ pub(super) fn step<const OBS: usize, const H: usize, const ACT: usize, const M: 
 /// batch at ε = ∞ (its per-sample derivatives into `sample_grads`), and the batch-mean KL summed
 /// in sample order in f64.
 #[allow(clippy::too_many_arguments)]
-fn evaluate<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+fn evaluate<K: Kernels, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    kernels: &K,
     policy: &GaussianPolicy<OBS, H, ACT>,
     old_log_std: &[f32; ACT],
     objective: &dyn Objective<M>,
@@ -265,7 +285,7 @@ fn evaluate<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
     let kl_terms = KlTerms::new(old_log_std, &policy.log_std);
     let mut kl_sum = 0.0f64;
     for_each_tile(samples, tile, |start, chunk, tile| {
-        policy.mean.forward_tile(tile, cache);
+        policy.mean.forward_tile_with(kernels, tile, cache);
         for (t, s) in chunk.iter().enumerate() {
             let mean: [f32; ACT] = core::array::from_fn(|a| cache.y[a][t]);
             let kl = kl_terms.kl(&s.mean, &mean);
@@ -289,7 +309,9 @@ fn evaluate<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
 
 /// `g = ∇L` into `v.reward_grad` and, for a constrained cost `i`, `b = ∇L_ci` into
 /// `v.cost_grad`, at `policy`, from the terms and loss derivatives [`evaluate`] left there.
-fn gradients<const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+#[allow(clippy::too_many_arguments)]
+fn gradients<K: Kernels, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+    kernels: &K,
     policy: &GaussianPolicy<OBS, H, ACT>,
     samples: &[Sample<OBS, ACT, M>],
     terms: &[SampleTerms<M>],
@@ -309,7 +331,7 @@ fn gradients<const OBS: usize, const H: usize, const ACT: usize, const M: usize>
     cost_grad.set_zero();
     let inv_n = 1.0 / samples.len() as f32;
     for_each_tile(samples, tile, |start, chunk, tile| {
-        policy.mean.forward_tile(tile, cache);
+        policy.mean.forward_tile_with(kernels, tile, cache);
         let mut dg = [[0.0; TILE]; ACT];
         let mut db = [[0.0; TILE]; ACT];
         for (t, s) in chunk.iter().enumerate() {
@@ -332,13 +354,10 @@ fn gradients<const OBS: usize, const H: usize, const ACT: usize, const M: usize>
             }
         }
         let len = chunk.len();
-        policy
-            .mean
-            .backward_tile(tile, cache, &dg, len, &mut reward_grad.mean, None);
+        let net = &policy.mean;
+        net.backward_tile_with(kernels, tile, cache, &dg, len, &mut reward_grad.mean, None);
         if constrained.is_some() {
-            policy
-                .mean
-                .backward_tile(tile, cache, &db, len, &mut cost_grad.mean, None);
+            net.backward_tile_with(kernels, tile, cache, &db, len, &mut cost_grad.mean, None);
         }
     });
     // The entropy bonus c_H·H(π) is part of L: ∂H/∂log_std_j = 1.
@@ -399,7 +418,7 @@ mod tests {
 
     use super::*;
     use crate::agent::{Agent, AgentConfig};
-    use crate::nn::Mlp;
+    use crate::nn::{Mlp, PORTABLE};
     use crate::objective::{
         Cpo, LagrangianConfig, Pcpo, StateError, StateReader, StateWriter, TrpoLagrangian,
     };
@@ -524,6 +543,7 @@ mod tests {
                   grads: &mut [SampleGrad],
                   v: &mut TrustRegionVectors<OBS, H, ACT>| {
             let e = evaluate(
+                &PORTABLE,
                 policy,
                 &old,
                 &objective,
@@ -539,6 +559,7 @@ mod tests {
         };
         at(&agent.policy, &mut terms, &mut grads, &mut v);
         gradients(
+            &PORTABLE,
             &agent.policy,
             &samples,
             &terms,
