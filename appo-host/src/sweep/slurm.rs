@@ -163,17 +163,11 @@ pub fn submit(exe: &Path, plan: &Plan, options: &SubmitOptions) -> Result<Submis
     let mut queued = Vec::new();
     let mut stale = Vec::new();
     for s in status::status(plan) {
-        if matches!(s.state, State::Done | State::Running) {
-            continue;
-        }
-        if s.state == State::Stale {
-            stale.push(s.id);
-            continue;
-        }
-        if queued_before.contains(&s.id) {
-            queued.push(s.id);
-        } else {
-            cells.push(s.id);
+        match s.state {
+            State::Done | State::Running => {}
+            State::Stale => stale.push(s.id),
+            _ if queued_before.contains(&s.id) => queued.push(s.id),
+            _ => cells.push(s.id),
         }
     }
     if cells.is_empty() {

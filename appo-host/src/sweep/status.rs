@@ -132,14 +132,17 @@ pub fn staleness(dir: &Path, cell: &Cell) -> Option<Error> {
 pub fn cell_status(plan: &Plan, cell: &Cell) -> CellStatus {
     let dir = plan.dir(cell);
     let failed = fs::read_to_string(dir.join(FAILED_FILE)).ok();
-    let mut stale = None;
-    let state = if dir.join(EVAL_FILE).exists() {
-        stale = staleness(&dir, cell);
-        if stale.is_some() {
-            State::Stale
-        } else {
-            State::Done
-        }
+    let finished = dir.join(EVAL_FILE).exists();
+    // A finished cell is stale when its configuration is not the plan's (the note names how).
+    let stale = if finished {
+        staleness(&dir, cell)
+    } else {
+        None
+    };
+    let state = if stale.is_some() {
+        State::Stale
+    } else if finished {
+        State::Done
     } else if locked(&dir) {
         State::Running
     } else if failed.is_some() {
