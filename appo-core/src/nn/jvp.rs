@@ -116,8 +116,11 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
+    use std::vec::Vec;
+
     use super::*;
-    use crate::nn::{Init, Parameters, vector};
+    use crate::nn::{Fused, Init, Parameters, Separate, vector};
     use crate::rng::Rng;
 
     type Net = Mlp<3, 6, 5>;
@@ -130,6 +133,80 @@ mod tests {
             }
         }
         x
+    }
+
+    /// Every block size of the tangent (what the host's wide copies use: 4 on AVX2, 12 on
+    /// AVX-512) gives the bits of the plain loops in the documented order, for both roundings:
+    /// 11 outputs leave remainders after blocks of 3, 4, 8 and 12.
+    #[test]
+    fn every_tangent_block_size_gives_the_plain_loops_bits() {
+        fn check<A: MulAdd>() {
+            const I: usize = 7;
+            const O: usize = 11;
+            let value = |i: usize| ((i * 7919) % 1000) as f32 / 250.0 - 2.0;
+            let mut layer = Dense::<I, O>::zeroed();
+            let mut dir = Dense::<I, O>::zeroed();
+            for o in 0..O {
+                layer.bias[o] = value(o);
+                dir.bias[o] = value(o + 50);
+                for k in 0..I {
+                    layer.weight[o][k] = value(o * I + k + 100);
+                    dir.weight[o][k] = value(o * I + k + 900);
+                }
+            }
+            let mut x = [[0.0f32; TILE]; I];
+            let mut dx = [[0.0f32; TILE]; I];
+            for k in 0..I {
+                for t in 0..TILE {
+                    x[k][t] = value(k * TILE + t + 2000);
+                    dx[k][t] = value(k * TILE + t + 4000);
+                }
+            }
+            let mut want = [[0.0f32; TILE]; O];
+            for o in 0..O {
+                for t in 0..TILE {
+                    let mut acc = dir.bias[o];
+                    for k in 0..I {
+                        acc = A::mul_add(dir.weight[o][k], x[k][t], acc);
+                    }
+                    for k in 0..I {
+                        acc = A::mul_add(layer.weight[o][k], dx[k][t], acc);
+                    }
+                    want[o][t] = acc;
+                }
+            }
+            fn blocked<A: MulAdd, const R: usize>(
+                layer: &Dense<7, 11>,
+                dir: &Dense<7, 11>,
+                x: &Tile<7>,
+                dx: &Tile<7>,
+            ) -> Tile<11> {
+                let mut dy = [[f32::NAN; TILE]; 11];
+                layer.tangent_tile_by::<A, R>(dir, x, dx, &mut dy);
+                dy
+            }
+            let bits = |t: &Tile<O>| {
+                t.as_flattened()
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .collect::<Vec<_>>()
+            };
+            let want = bits(&want);
+            assert_eq!(bits(&blocked::<A, 1>(&layer, &dir, &x, &dx)), want, "R = 1");
+            assert_eq!(bits(&blocked::<A, 3>(&layer, &dir, &x, &dx)), want, "R = 3");
+            assert_eq!(bits(&blocked::<A, 4>(&layer, &dir, &x, &dx)), want, "R = 4");
+            assert_eq!(bits(&blocked::<A, 8>(&layer, &dir, &x, &dx)), want, "R = 8");
+            assert_eq!(
+                bits(&blocked::<A, 12>(&layer, &dir, &x, &dx)),
+                want,
+                "R = 12"
+            );
+            let mut default = [[0.0f32; TILE]; O];
+            layer.tangent_tile::<A>(&dir, &x, &dx, &mut default);
+            assert_eq!(bits(&default), want, "default block");
+        }
+        check::<Separate>();
+        check::<Fused>();
     }
 
     /// Central differences of the forward pass along `v`, step 1e-3, for every output of every
