@@ -42,7 +42,8 @@ use appo_core::rng::Rng;
 use appo_core::rollout::Sample;
 use appo_core::trust_region::Fisher;
 use appo_core::update::{
-    TrustRegionWork, UpdateConfig, Workspace, critic_gradient, policy_gradient, tiles_for, update,
+    SecondLane, TrustRegionWork, UpdateConfig, Workspace, critic_gradient, policy_gradient,
+    tiles_for, update,
 };
 use burn_tensor::{Device, Tensor, TensorData};
 use oracle::{
@@ -553,6 +554,7 @@ impl<const OBS: usize, const H: usize, const ACT: usize, const M: usize> Work<OB
             policy_grad: &mut self.policy_grad,
             critic_grad: &mut self.critic_grad,
             trust_region: TrustRegionWork::default(),
+            second: SecondLane::default(),
         }
     }
 }

@@ -11,7 +11,13 @@ use crate::rollout::Sample;
 /// One Adam step of a critic on the MSE to `target`, plus `critic_l2·‖θ‖²`.
 /// Returns the MSE and whether the step was taken (false: non-finite gradient, skipped).
 #[allow(clippy::too_many_arguments)]
-fn critic_step<K: Kernels, const OBS: usize, const H: usize, const ACT: usize, const M: usize>(
+pub(super) fn critic_step<
+    K: Kernels,
+    const OBS: usize,
+    const H: usize,
+    const ACT: usize,
+    const M: usize,
+>(
     kernels: &K,
     critic: &mut Mlp<OBS, H, 1>,
     opt: &mut Adam<Mlp<OBS, H, 1>>,

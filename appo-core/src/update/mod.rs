@@ -16,6 +16,7 @@
 //! through the Gaussian and the MLP), [`trust_region`] (the trust-region step),
 //! [`diagnostics`] (whole-rollout measurements); this file holds the loop.
 
+mod chains;
 mod config;
 mod critic;
 mod diagnostics;
@@ -33,8 +34,8 @@ pub use trust_region::TrustRegionReport;
 #[cfg(feature = "alloc")]
 pub use workspace::WorkspaceBuf;
 pub use workspace::{
-    TrustRegionStorage, TrustRegionVectors, TrustRegionWork, Workspace, WorkspaceStorage, gather,
-    tiles_for,
+    SecondLane, TrustRegionStorage, TrustRegionVectors, TrustRegionWork, Workspace,
+    WorkspaceStorage, gather, tiles_for,
 };
 
 use crate::agent::Agent;
@@ -86,6 +87,14 @@ pub trait Join {
         a: impl FnOnce() -> A + Send,
         b: impl FnOnce() -> B + Send,
     ) -> (A, B);
+
+    /// How many closures it can run at once. With two or more (and a workspace with its
+    /// [`SecondLane`]), a proximal update runs whole epochs of two networks at a time instead of
+    /// the critics beside the policy in each minibatch (`chains.rs`): the same bits, in less
+    /// time on two threads.
+    fn threads(&self) -> usize {
+        1
+    }
 }
 
 /// [`Join`] on one thread: `a`, then `b`.
@@ -173,6 +182,7 @@ pub fn update_with<
         policy_grad,
         critic_grad,
         trust_region: trust_region_work,
+        second,
     } = &mut *work;
     let Agent {
         policy,
@@ -207,17 +217,42 @@ pub fn update_with<
                 sample_grads,
                 policy_grad,
             };
-            let sums = epochs(
-                join,
-                kernels,
-                Some(actor),
-                &mut critics,
-                &mut batches,
-                samples,
-                costs,
-                config,
-                rng,
-            );
+            let sums = match second.lane(n, batches.inputs.len()) {
+                Some((order_b, inputs_b, tile_b, grad_b)) if join.threads() >= 2 => {
+                    let chains = chains::Chains {
+                        actor,
+                        reward_critic: &mut *critics.reward_critic,
+                        reward_opt: &mut *critics.reward_opt,
+                        cost_critics: &mut *critics.cost_critics,
+                        cost_opts: &mut *critics.cost_opts,
+                        orders: [&mut *batches.order, order_b],
+                        lanes: [
+                            chains::Lane {
+                                inputs: &mut *batches.inputs,
+                                tile: &mut *critics.tile,
+                                grad: &mut *critics.grad,
+                            },
+                            chains::Lane {
+                                inputs: inputs_b,
+                                tile: tile_b,
+                                grad: grad_b,
+                            },
+                        ],
+                    };
+                    chains::epochs(join, kernels, chains, samples, costs, config, rng)
+                }
+                _ => epochs(
+                    join,
+                    kernels,
+                    Some(actor),
+                    &mut critics,
+                    &mut batches,
+                    samples,
+                    costs,
+                    config,
+                    rng,
+                ),
+            };
             (sums, None)
         }
         Some(method) => {

@@ -400,6 +400,7 @@ fn static_storage_gives_the_same_update_as_slices() {
         policy_grad: &mut policy_grad,
         critic_grad: &mut critic_grad,
         trust_region: TrustRegionWork::default(),
+        second: SecondLane::default(),
     };
     let b = update(
         &mut g.agent,
@@ -808,4 +809,190 @@ fn kl_early_stop_ends_the_update_only_when_the_kl_exceeds_the_target() {
     let (loose, _) = run(10, Some(1e6));
     assert_eq!(loose.epochs, 10);
     assert_eq!(loose.kl, all.kl);
+}
+
+/// [`Join`] that claims two threads and runs its closures one after the other, in either order,
+/// counting its calls: the two-thread schedule without a second thread.
+struct TwoAtOnce {
+    b_first: bool,
+    calls: core::sync::atomic::AtomicU32,
+}
+
+impl Join for TwoAtOnce {
+    fn join<A: Send, B: Send>(
+        &self,
+        a: impl FnOnce() -> A + Send,
+        b: impl FnOnce() -> B + Send,
+    ) -> (A, B) {
+        self.calls
+            .fetch_add(1, core::sync::atomic::Ordering::Relaxed);
+        if self.b_first {
+            let b = b();
+            (a(), b)
+        } else {
+            (a(), b())
+        }
+    }
+    fn threads(&self) -> usize {
+        2
+    }
+}
+
+/// [`Join`] on two real threads.
+struct Threads;
+
+impl Join for Threads {
+    fn join<A: Send, B: Send>(
+        &self,
+        a: impl FnOnce() -> A + Send,
+        b: impl FnOnce() -> B + Send,
+    ) -> (A, B) {
+        std::thread::scope(|s| {
+            let b = s.spawn(b);
+            let a = a();
+            (a, b.join().expect("no panic"))
+        })
+    }
+    fn threads(&self) -> usize {
+        2
+    }
+}
+
+/// `N` samples with `M` costs, for an agent like [`Fixture`]'s.
+fn samples_with<const M: usize>(seed: u64) -> (Agent<OBS, H, ACT, M>, Vec<Sample<OBS, ACT, M>>) {
+    let agent = Agent::new(&AgentConfig::default(), 4);
+    let mut rng = Rng::new(seed);
+    let mut behaviour = agent.policy.clone();
+    behaviour.visit_mut(&mut |s| s.iter_mut().for_each(|v| *v += 0.3 * rng.normal()));
+    let samples = (0..N)
+        .map(|_| {
+            let mut s = Sample::<OBS, ACT, M>::ZERO;
+            s.obs = core::array::from_fn(|_| rng.normal());
+            let (a, mean, lp) = behaviour.sample(&s.obs, &mut rng);
+            (s.action, s.mean, s.log_prob) = (a, mean, lp);
+            s.reward_advantage = rng.normal();
+            s.cost_advantage = core::array::from_fn(|_| rng.normal());
+            s.reward_return = rng.normal();
+            s.cost_return = core::array::from_fn(|_| rng.normal());
+            s
+        })
+        .collect();
+    (agent, samples)
+}
+
+/// One update of APPO with `M` costs under `join`: its stats, the agent, the multiplier state
+/// and the RNG's state after it.
+fn update_under<J: Join, const M: usize>(
+    join: &J,
+    config: &UpdateConfig,
+) -> (UpdateStats<M>, Agent<OBS, H, ACT, M>, Vec<f32>, [u32; 4]) {
+    update_on(join, config, samples_with::<M>(3))
+}
+
+/// [`update_under`] on the given agent and samples.
+fn update_on<J: Join, const M: usize>(
+    join: &J,
+    config: &UpdateConfig,
+    (mut agent, samples): (Agent<OBS, H, ACT, M>, Vec<Sample<OBS, ACT, M>>),
+) -> (UpdateStats<M>, Agent<OBS, H, ACT, M>, Vec<f32>, [u32; 4]) {
+    let costs = CostEstimate {
+        episode_cost: [30.0; M],
+        limit: [25.0; M],
+        horizon: 10.0,
+    };
+    let mut appo = Appo::<M>::new(AppoConfig::default()).unwrap();
+    let mut memory = WorkspaceBuf::<OBS, H, ACT, M>::new(N, config.minibatch);
+    let mut rng = Rng::new(9);
+    let stats = update_with(
+        join,
+        &PORTABLE,
+        &mut agent,
+        &mut appo,
+        &samples,
+        &costs,
+        config,
+        &mut rng,
+        &mut memory.workspace(),
+    )
+    .unwrap();
+    let state = appo.state();
+    let multipliers = state.lambda.iter().chain(&[state.sigma]).copied().collect();
+    (stats, agent, multipliers, rng.state())
+}
+
+/// The two-thread schedule (whole epochs of two networks at a time, `chains.rs`) gives the
+/// per-minibatch schedule's bits: stats, every network and optimiser, the multipliers, and the
+/// RNG (one shuffle per epoch run), with one or two cost critics, a minibatch that does not
+/// divide the rollout, every epoch count up to 5, and the KL early stop after each of the
+/// epochs; on two real threads and with its closures run in either order. It takes the phases
+/// it promises: with one cost critic three per two epochs, with two, two per epoch.
+#[test]
+fn two_thread_schedule_gives_the_per_minibatch_bits() {
+    fn check<const M: usize>(phases_per_two_epochs: u32) {
+        for epochs in 0..=5 {
+            let loose = UpdateConfig {
+                target_kl: None,
+                ..loop_config(7, epochs)
+            };
+            let reference = update_under::<_, M>(&Sequential, &loose);
+            let (stats, ..) = &reference;
+            assert_eq!(stats.epochs, epochs);
+            let kls = (1..=epochs)
+                .map(|e| {
+                    update_under::<_, M>(&Sequential, &UpdateConfig { epochs: e, ..loose })
+                        .0
+                        .kl
+                })
+                .collect::<Vec<_>>();
+            // No stop, then a stop right after each epoch (a target just below its KL).
+            let mut targets = vec![None];
+            targets.extend(kls.iter().map(|k| Some(f32::from_bits(k.to_bits() - 1))));
+            for target_kl in targets {
+                let config = UpdateConfig { target_kl, ..loose };
+                let per_minibatch = update_under::<_, M>(&Sequential, &config);
+                for b_first in [false, true] {
+                    let join = TwoAtOnce {
+                        b_first,
+                        calls: 0.into(),
+                    };
+                    assert_eq!(update_under::<_, M>(&join, &config), per_minibatch);
+                    let run = per_minibatch.0.epochs;
+                    if target_kl.is_none() {
+                        let phases = join.calls.into_inner();
+                        assert_eq!(phases, (run * phases_per_two_epochs).div_ceil(2), "{run}");
+                    }
+                }
+                assert_eq!(update_under::<_, M>(&Threads, &config), per_minibatch);
+            }
+        }
+    }
+    check::<1>(3);
+    check::<2>(4);
+}
+
+/// With non-finite targets and advantages in some samples, every network skips the steps of the
+/// minibatches that hold them; the two-thread schedule skips the same steps and counts them the
+/// same (the losses it reports are NaN in the same places: compared as text).
+#[test]
+fn two_thread_schedule_skips_the_same_steps() {
+    let poisoned = || {
+        let (agent, mut samples) = samples_with::<2>(3);
+        samples[5].reward_return = f32::NAN;
+        samples[11].cost_return[1] = f32::INFINITY;
+        samples[17].reward_advantage = f32::NAN;
+        (agent, samples)
+    };
+    let config = loop_config(7, 3);
+    let per_minibatch = update_on(&Sequential, &config, poisoned());
+    let join = TwoAtOnce {
+        b_first: true,
+        calls: 0.into(),
+    };
+    let two = update_on(&join, &config, poisoned());
+    assert!(per_minibatch.0.skipped_steps >= 3, "{:?}", per_minibatch.0);
+    assert_eq!(
+        std::format!("{:?}", two),
+        std::format!("{:?}", per_minibatch)
+    );
+    assert_eq!(join.calls.into_inner(), 6);
 }

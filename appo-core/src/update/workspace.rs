@@ -32,6 +32,62 @@ pub struct Workspace<'a, const OBS: usize, const H: usize, const ACT: usize, con
     /// The trust-region step's memory; empty ([`TrustRegionWork::default`]) for proximal
     /// objectives.
     pub trust_region: TrustRegionWork<'a, OBS, H, ACT, M>,
+    /// A second lane for running two networks' epochs at once ([`super::Join::threads`] ≥ 2);
+    /// empty ([`SecondLane::default`]) where the update runs on one thread.
+    pub second: SecondLane<'a, OBS, H>,
+}
+
+/// The memory of the second of two networks that step at the same time, each through whole
+/// epochs of its own (the update's two-thread schedule, `update/chains.rs`): the next epoch's
+/// sample order, and the gathered observations and critic scratch of what runs beside the first
+/// lane. Every field must be as large as its [`Workspace`] counterpart; otherwise the update
+/// takes its per-minibatch schedule (the same bits).
+pub struct SecondLane<'a, const OBS: usize, const H: usize> {
+    /// A second sample order; at least as long as the rollout.
+    pub order: &'a mut [u32],
+    /// Gathered observations; at least `ceil(minibatch / TILE)` tiles.
+    pub inputs: &'a mut [Tile<OBS>],
+    /// Critic activations of one tile.
+    pub critic_tile: Option<&'a mut MlpCache<H, 1>>,
+    /// Critic gradient.
+    pub critic_grad: Option<&'a mut Mlp<OBS, H, 1>>,
+}
+
+impl<const OBS: usize, const H: usize> SecondLane<'_, OBS, H> {
+    /// The lane's memory if it suffices for `n` samples and `tiles` input tiles.
+    #[allow(clippy::type_complexity)]
+    pub(super) fn lane(
+        &mut self,
+        n: usize,
+        tiles: usize,
+    ) -> Option<(
+        &mut [u32],
+        &mut [Tile<OBS>],
+        &mut MlpCache<H, 1>,
+        &mut Mlp<OBS, H, 1>,
+    )> {
+        if self.order.len() < n || self.inputs.len() < tiles {
+            return None;
+        }
+        Some((
+            &mut *self.order,
+            &mut *self.inputs,
+            self.critic_tile.as_deref_mut()?,
+            self.critic_grad.as_deref_mut()?,
+        ))
+    }
+}
+
+impl<const OBS: usize, const H: usize> Default for SecondLane<'_, OBS, H> {
+    /// No memory: the update runs its per-minibatch schedule.
+    fn default() -> Self {
+        Self {
+            order: &mut [],
+            inputs: &mut [],
+            critic_tile: None,
+            critic_grad: None,
+        }
+    }
 }
 
 /// The parameter-sized vectors of one trust-region step, and one tile for streaming the batch.
@@ -233,6 +289,7 @@ impl<
             policy_grad: &mut self.policy_grad,
             critic_grad: &mut self.critic_grad,
             trust_region: TrustRegionWork::default(),
+            second: SecondLane::default(),
         }
     }
 }
@@ -339,7 +396,7 @@ pub fn gather_with<K: Kernels, const OBS: usize, const ACT: usize, const M: usiz
 }
 
 /// `Vec`-backed storage for a [`Workspace`] whose sizes are known only at run time (a host's
-/// `steps_per_epoch` and minibatch come from its config).
+/// `steps_per_epoch` and minibatch come from its config), with its [`SecondLane`].
 #[cfg(feature = "alloc")]
 pub struct WorkspaceBuf<const OBS: usize, const H: usize, const ACT: usize, const M: usize> {
     order: alloc::vec::Vec<u32>,
@@ -351,6 +408,16 @@ pub struct WorkspaceBuf<const OBS: usize, const H: usize, const ACT: usize, cons
     policy_grad: alloc::boxed::Box<GaussianPolicy<OBS, H, ACT>>,
     critic_grad: alloc::boxed::Box<Mlp<OBS, H, 1>>,
     trust_region: TrustRegionBuf<OBS, H, ACT, M>,
+    second: SecondLaneBuf<OBS, H>,
+}
+
+/// The `Vec`-backed [`SecondLane`] of a [`WorkspaceBuf`].
+#[cfg(feature = "alloc")]
+struct SecondLaneBuf<const OBS: usize, const H: usize> {
+    order: alloc::vec::Vec<u32>,
+    inputs: alloc::vec::Vec<Tile<OBS>>,
+    critic_tile: alloc::boxed::Box<MlpCache<H, 1>>,
+    critic_grad: alloc::boxed::Box<Mlp<OBS, H, 1>>,
 }
 
 /// The `Vec`-backed [`TrustRegionWork`] of a [`WorkspaceBuf`] (empty for proximal objectives).
@@ -387,6 +454,12 @@ impl<const OBS: usize, const H: usize, const ACT: usize, const M: usize>
                 fisher_inputs: vec![],
                 fisher_caches: vec![],
                 vectors: None,
+            },
+            second: SecondLaneBuf {
+                order: vec![0; samples],
+                inputs: vec![[[0.0; TILE]; OBS]; tiles],
+                critic_tile: Box::new(MlpCache::new()),
+                critic_grad: Box::new(Mlp::zeroed()),
             },
         }
     }
@@ -432,6 +505,12 @@ impl<const OBS: usize, const H: usize, const ACT: usize, const M: usize>
                 fisher_inputs: &mut tr.fisher_inputs,
                 fisher_caches: &mut tr.fisher_caches,
                 vectors: tr.vectors.as_deref_mut(),
+            },
+            second: SecondLane {
+                order: &mut self.second.order,
+                inputs: &mut self.second.inputs,
+                critic_tile: Some(&mut self.second.critic_tile),
+                critic_grad: Some(&mut self.second.critic_grad),
             },
         }
     }

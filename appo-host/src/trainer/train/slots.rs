@@ -27,6 +27,10 @@ impl Join for RayonJoin {
     ) -> (A, B) {
         rayon::join(a, b)
     }
+    /// The threads of the pool it runs in (the trainer calls the update inside `pool.install`).
+    fn threads(&self) -> usize {
+        rayon::current_num_threads()
+    }
 }
 
 /// Sizes of the slots' segments: as equal as possible, the first ones one longer.
