@@ -305,42 +305,25 @@ fn run<K: Kernels, const OBS: usize, const H: usize, const ACT: usize, const M: 
                 let (loss, ok) = chain
                     .actor
                     .step(kernels, samples, minibatch, inputs, costs, config);
-                let sums = &mut chain.sums;
-                sums.skipped += u32::from(!ok);
-                sums.policy += loss.loss;
-                sums.reward_surrogate += loss.reward_surrogate;
-                for i in 0..M {
-                    sums.cost_surrogate[i] += loss.cost_surrogate[i];
-                }
-                sums.clip_fraction += loss.clip_fraction;
+                chain.sums.add_policy_step(&loss, ok);
             }
             Unit::Critic(chain) => {
-                let (loss, ok) = match chain.target {
-                    Target::Reward => critic_step(
-                        kernels,
-                        chain.net,
-                        chain.opt,
-                        samples,
-                        minibatch,
-                        inputs,
-                        |s| s.reward_return,
-                        config,
-                        lane.tile,
-                        lane.grad,
-                    ),
-                    Target::Cost(i) => critic_step(
-                        kernels,
-                        chain.net,
-                        chain.opt,
-                        samples,
-                        minibatch,
-                        inputs,
-                        |s| s.cost_return[i],
-                        config,
-                        lane.tile,
-                        lane.grad,
-                    ),
-                };
+                let target = chain.target;
+                let (loss, ok) = critic_step(
+                    kernels,
+                    chain.net,
+                    chain.opt,
+                    samples,
+                    minibatch,
+                    inputs,
+                    |s| match target {
+                        Target::Reward => s.reward_return,
+                        Target::Cost(i) => s.cost_return[i],
+                    },
+                    config,
+                    lane.tile,
+                    lane.grad,
+                );
                 chain.loss += loss;
                 chain.skipped += u32::from(!ok);
             }

@@ -14,7 +14,8 @@
 //! The rooms: [`config`] (hyper-parameters, validation, errors), [`workspace`] (memory),
 //! [`critic`] (a critic's step), [`policy`] (the proximal step: the policy loss's gradient
 //! through the Gaussian and the MLP), [`trust_region`] (the trust-region step),
-//! [`diagnostics`] (whole-rollout measurements); this file holds the loop.
+//! [`diagnostics`] (whole-rollout measurements), [`chains`] (the proximal epochs on two threads,
+//! whole epochs of two networks at a time, with this file's bits); this file holds the loop.
 
 mod chains;
 mod config;
@@ -380,13 +381,7 @@ fn epochs<
             }
             sums.skipped += critic.skipped;
             if let Some((loss, ok)) = policy {
-                sums.skipped += u32::from(!ok);
-                sums.policy += loss.loss;
-                sums.reward_surrogate += loss.reward_surrogate;
-                for i in 0..M {
-                    sums.cost_surrogate[i] += loss.cost_surrogate[i];
-                }
-                sums.clip_fraction += loss.clip_fraction;
+                sums.add_policy_step(&loss, ok);
             }
             sums.steps += 1;
         }
@@ -416,6 +411,19 @@ struct Sums<const M: usize> {
     cost_critic: [f32; M],
     steps: u32,
     skipped: u32,
+}
+
+impl<const M: usize> Sums<M> {
+    /// Adds one proximal policy step's loss terms (and whether it was skipped).
+    fn add_policy_step(&mut self, loss: &crate::objective::PolicyLoss<M>, ok: bool) {
+        self.skipped += u32::from(!ok);
+        self.policy += loss.loss;
+        self.reward_surrogate += loss.reward_surrogate;
+        for i in 0..M {
+            self.cost_surrogate[i] += loss.cost_surrogate[i];
+        }
+        self.clip_fraction += loss.clip_fraction;
+    }
 }
 
 impl<const M: usize> Default for Sums<M> {
