@@ -47,8 +47,8 @@ enum Target {
 
 /// One critic's chain: the network, its optimiser, and the sums of its steps.
 pub(super) struct CriticChain<'w, const OBS: usize, const H: usize> {
-    pub(super) net: &'w mut Mlp<OBS, H, 1>,
-    pub(super) opt: &'w mut Adam<Mlp<OBS, H, 1>>,
+    net: &'w mut Mlp<OBS, H, 1>,
+    opt: &'w mut Adam<Mlp<OBS, H, 1>>,
     target: Target,
     loss: f32,
     skipped: u32,
@@ -67,7 +67,7 @@ struct PolicyChain<'w, const OBS: usize, const H: usize, const ACT: usize, const
     sums: Sums<M>,
 }
 
-/// One unit of a phase: a chain and the epoch's sample order.
+/// One unit of a phase: the chain that steps through an epoch.
 enum Unit<'u, 'w, const OBS: usize, const H: usize, const ACT: usize, const M: usize> {
     Policy(&'u mut PolicyChain<'w, OBS, H, ACT, M>),
     Critic(&'u mut CriticChain<'w, OBS, H>),

@@ -219,7 +219,7 @@ pub fn update_with<
                 policy_grad,
             };
             let sums = match second.lane(n, batches.inputs.len()) {
-                Some((order_b, inputs_b, tile_b, grad_b)) if join.threads() >= 2 => {
+                Some((order_b, lane_b)) if join.threads() >= 2 => {
                     let chains = chains::Chains {
                         actor,
                         reward_critic: &mut *critics.reward_critic,
@@ -233,11 +233,7 @@ pub fn update_with<
                                 tile: &mut *critics.tile,
                                 grad: &mut *critics.grad,
                             },
-                            chains::Lane {
-                                inputs: inputs_b,
-                                tile: tile_b,
-                                grad: grad_b,
-                            },
+                            lane_b,
                         ],
                     };
                     chains::epochs(join, kernels, chains, samples, costs, config, rng)

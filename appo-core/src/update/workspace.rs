@@ -54,27 +54,22 @@ pub struct SecondLane<'a, const OBS: usize, const H: usize> {
 }
 
 impl<const OBS: usize, const H: usize> SecondLane<'_, OBS, H> {
-    /// The lane's memory if it suffices for `n` samples and `tiles` input tiles.
-    #[allow(clippy::type_complexity)]
+    /// The lane's sample order and memory if they suffice for `n` samples and `tiles` input
+    /// tiles.
     pub(super) fn lane(
         &mut self,
         n: usize,
         tiles: usize,
-    ) -> Option<(
-        &mut [u32],
-        &mut [Tile<OBS>],
-        &mut MlpCache<H, 1>,
-        &mut Mlp<OBS, H, 1>,
-    )> {
+    ) -> Option<(&mut [u32], super::chains::Lane<'_, OBS, H>)> {
         if self.order.len() < n || self.inputs.len() < tiles {
             return None;
         }
-        Some((
-            &mut *self.order,
-            &mut *self.inputs,
-            self.critic_tile.as_deref_mut()?,
-            self.critic_grad.as_deref_mut()?,
-        ))
+        let lane = super::chains::Lane {
+            inputs: &mut *self.inputs,
+            tile: self.critic_tile.as_deref_mut()?,
+            grad: self.critic_grad.as_deref_mut()?,
+        };
+        Some((&mut *self.order, lane))
     }
 }
 

@@ -363,9 +363,10 @@ fn run<E: Task<OBS, ACT, M>, const OBS: usize, const ACT: usize, const M: usize>
         // The schedule is a function of the epoch alone, so a resumed run continues it exactly.
         state.agent.policy_opt.config.lr = config.actor_lr_at(state.epoch);
         // With two pool threads the update runs whole epochs of two networks at a time
-        // (appo_core::update::Join::threads); the bits do not depend on it. The kernels are the widest copy
-        // this CPU runs, with fused multiply-adds: the same bits on every copy (crate::kernels),
-        // and cheaper than separate rounding (README, "Speed"); the device never runs this update.
+        // (appo_core::update::Join::threads); the bits do not depend on it. The kernels are the
+        // widest copy this CPU runs, with fused multiply-adds: the same bits on every copy
+        // (crate::kernels), and cheaper than separate rounding (README, "Speed"); the device
+        // never runs this update.
         let kernels = Detected::<HardwareFused>::best();
         let report = pool
             .install(|| {
