@@ -22,7 +22,7 @@ pub struct Solver {
 }
 
 /// A world with gravity along −z, the ground as the half-space `z ≤ 0` (friction 1), control
-/// steps of `dt` seconds and `solver`'s settings.
+/// steps of `dt` seconds, `solver`'s settings and no continuous collision detection.
 pub fn ground_world(dt: f32, solver: Solver) -> PhysicsWorld {
     let mut world = PhysicsWorld::new();
     world.gravity = Vector::new(0.0, 0.0, -9.81);
@@ -31,6 +31,12 @@ pub fn ground_world(dt: f32, solver: Solver) -> PhysicsWorld {
     params.num_solver_iterations = solver.substeps;
     params.num_internal_pgs_iterations = solver.pgs_iterations;
     params.num_internal_stabilization_iterations = usize::from(solver.stabilization);
+    // No continuous collision detection: rapier sweeps every body that moves more than half its
+    // thickness in a step (the ant's legs, most steps), but a body here collides with the
+    // half-space alone, which no motion can tunnel through (any point below `z = 0` is in
+    // contact, however deep). The sweeps were ~10 % of the ant's step and never changed a bit:
+    // `rollout_digest` gives the same digests with and without them.
+    params.max_ccd_substeps = 0;
     world.insert_collider(
         ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Z))
             .friction(1.0)
@@ -54,4 +60,42 @@ pub fn grounded_part(shape: ColliderBuilder, density: f32) -> ColliderBuilder {
             GROUND,
             InteractionTestMode::And,
         ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Without continuous collision detection a capsule thrown at the ground far faster than its
+    /// thickness per step still lands on it: the half-space catches any depth.
+    #[test]
+    fn a_fast_capsule_does_not_tunnel_through_the_ground() {
+        let solver = Solver {
+            substeps: 1,
+            pgs_iterations: 4,
+            stabilization: false,
+        };
+        let mut world = ground_world(0.05, solver);
+        assert_eq!(world.integration_parameters.max_ccd_substeps, 0);
+        // 60 m/s down from 1 m: 3 m per step against a radius of 0.08 m.
+        let body = world.insert_body(
+            RigidBodyBuilder::dynamic()
+                .translation(Vector::new(0.0, 0.0, 1.0))
+                .linvel(Vector::new(0.0, 0.0, -60.0)),
+        );
+        world.insert_collider(
+            grounded_part(ColliderBuilder::capsule_z(0.1, 0.08), 5.0),
+            Some(body),
+        );
+        let mut lowest = f32::INFINITY;
+        for _ in 0..100 {
+            world.step();
+            lowest = lowest.min(world.bodies[body].translation().z);
+        }
+        let z = world.bodies[body].translation().z;
+        // One step's travel deep at most (the contact is found after the step that crosses
+        // z = 0), then pushed out: it stands on its end, centre at half-length + radius.
+        assert!(lowest > -3.0, "fell {lowest} m below the ground");
+        assert!((z - 0.18).abs() < 0.01, "came to rest at z = {z}");
+    }
 }
