@@ -22,9 +22,17 @@ pub struct Solver {
 }
 
 /// A world with gravity along −z, the ground as the half-space `z ≤ 0` (friction 1), control
-/// steps of `dt` seconds, `solver`'s settings and no continuous collision detection.
+/// steps of `dt` seconds, `solver`'s settings, no continuous collision detection and no
+/// re-balancing of the broad phase's tree.
 pub fn ground_world(dt: f32, solver: Solver) -> PhysicsWorld {
     let mut world = PhysicsWorld::new();
+    // No incremental optimisation of the broad phase's tree: a legged world holds 14 (ant) or
+    // 18 (humanoid) colliders, whose tree is a few levels deep however it is balanced, and
+    // re-building its subtrees (binned SAH) was ~4 % of the ant's step. The refit still follows
+    // every collider.
+    // Neither this nor the CCD switch below changes a bit (`patched_rapier_tests` in `run.rs`
+    // step our worlds beside rapier's defaults and compare every bit).
+    world.broad_phase = BroadPhaseBvh::with_optimization_strategy(BvhOptimizationStrategy::None);
     world.gravity = Vector::new(0.0, 0.0, -9.81);
     let params = &mut world.integration_parameters;
     params.dt = dt;
@@ -34,8 +42,8 @@ pub fn ground_world(dt: f32, solver: Solver) -> PhysicsWorld {
     // No continuous collision detection: rapier sweeps every body that moves more than half its
     // thickness in a step (the ant's legs, most steps), but a body here collides with the
     // half-space alone, which no motion can tunnel through (any point below `z = 0` is in
-    // contact, however deep). The sweeps were ~10 % of the ant's step and never changed a bit:
-    // `rollout_digest` gives the same digests with and without them.
+    // contact, however deep). The sweeps were ~5 % of the ant's step (~10 % of its time with
+    // the queries they make) and never changed a bit.
     params.max_ccd_substeps = 0;
     world.insert_collider(
         ColliderBuilder::halfspace(rapier3d::na::Unit::new_unchecked(Vector::Z))

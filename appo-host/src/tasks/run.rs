@@ -608,7 +608,8 @@ mod patched_rapier_tests {
             .expect("the torso's multibody")
     }
 
-    /// Steps a patched and an upstream copy of the task with the same actions for `steps` steps
+    /// Steps a patched and an upstream copy of the task (upstream's multibody code, and rapier's
+    /// default CCD and broad phase) with the same actions for `steps` steps
     /// (uniform in ±1.2, every other episode bang-bang at ±1), resetting both with the next seed
     /// whenever an episode ends, and compares the bits of every observation, reward, cost and
     /// flag. Returns the number of episodes.
@@ -625,6 +626,13 @@ mod patched_rapier_tests {
                 let obs = patched.reset(seed);
                 let reference = upstream.reset(seed);
                 multibody(upstream).set_upstream_paths(true);
+                // And rapier's defaults for what `ground_world` switches off: continuous
+                // collision detection and the broad phase's tree optimiser (the world has not
+                // stepped yet, so the fresh broad phase sees every collider at the first step).
+                let world = &mut upstream.world;
+                world.integration_parameters.max_ccd_substeps =
+                    IntegrationParameters::default().max_ccd_substeps;
+                world.broad_phase = BroadPhaseBvh::new();
                 assert_eq!(bits(&obs), bits(&reference), "reset {seed}");
             };
         reset(&mut patched, &mut upstream, seed);
