@@ -143,27 +143,19 @@ pub(super) fn epochs<
     });
 
     let chain_count = 2 + M;
-    // `next[c]`: the next epoch of chain `c` (stored for the policy, the reward critic, then
-    // the cost critics; M + 2 does not fit a const array on stable Rust, hence the accessor).
-    let mut next_policy = 0u32;
-    let mut next_critics = [0u32; M];
-    let mut next_reward = 0u32;
-    let next = |c: usize, p: u32, r: u32, cs: &[u32; M]| match c {
-        POLICY => p,
-        1 => r,
-        c => cs[c - 2],
+    let mut next = NextEpochs {
+        policy: 0,
+        reward: 0,
+        costs: [0; M],
     };
     let mut limit = config.epochs;
     let mut drawn = 0u32;
     loop {
         // Pick the phase's units: the two runnable chains of the earliest epochs.
-        let lowest = (0..chain_count)
-            .map(|c| next(c, next_policy, next_reward, &next_critics))
-            .min()
-            .unwrap_or(limit);
+        let lowest = (0..chain_count).map(|c| next.of(c)).min().unwrap_or(limit);
         let runnable = |c: usize| {
-            let e = next(c, next_policy, next_reward, &next_critics);
-            let decided = c == POLICY || next_policy >= e;
+            let e = next.of(c);
+            let decided = c == POLICY || next.policy >= e;
             (e < limit && decided && e <= lowest + 1).then_some(e)
         };
         let mut picked = [None::<(u32, usize)>; 2];
@@ -226,16 +218,12 @@ pub(super) fn epochs<
             },
         );
         for &(e, c) in picked.iter().flatten() {
-            match c {
-                POLICY => next_policy = e + 1,
-                1 => next_reward = e + 1,
-                c => next_critics[c - 2] = e + 1,
-            }
+            *next.of_mut(c) = e + 1;
         }
         if let Some(kl) = kl_a.or(kl_b) {
             policy.sums.kl = kl;
             if config.target_kl.is_some_and(|target| kl > target) {
-                limit = next_policy;
+                limit = next.policy;
             }
         }
     }
@@ -255,6 +243,32 @@ pub(super) fn epochs<
             .mean_kl(kernels, samples, &mut lane_a.inputs[0]);
     }
     sums
+}
+
+/// The next epoch of each chain, by chain index (`2 + M` does not fit a const array on stable
+/// Rust, hence the fields and the accessors).
+struct NextEpochs<const M: usize> {
+    policy: u32,
+    reward: u32,
+    costs: [u32; M],
+}
+
+impl<const M: usize> NextEpochs<M> {
+    fn of(&self, c: usize) -> u32 {
+        match c {
+            POLICY => self.policy,
+            1 => self.reward,
+            c => self.costs[c - 2],
+        }
+    }
+
+    fn of_mut(&mut self, c: usize) -> &mut u32 {
+        match c {
+            POLICY => &mut self.policy,
+            1 => &mut self.reward,
+            c => &mut self.costs[c - 2],
+        }
+    }
 }
 
 /// The two units of chains `a` and `b` (distinct), borrowed from the chains.
