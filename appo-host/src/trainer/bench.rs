@@ -57,6 +57,33 @@ pub fn bench(
     Ok(BenchReport { run, steps_per_s })
 }
 
+/// Checks that the peer can be run — its script in `peers`, and `python` — before our run
+/// spends its minutes; the message names the missing path, resolved from the current folder.
+pub fn check_peer(python: &Path, peers: &Path) -> Result<(), String> {
+    let script = peers.join(PEER_SCRIPT);
+    if !script.is_file() {
+        return Err(format!(
+            "no {PEER_SCRIPT} in {} (from the current folder {}); pass --peers with the folder of \
+             the peer scripts",
+            peers.display(),
+            std::env::current_dir()
+                .map(|d| d.display().to_string())
+                .unwrap_or_else(|_| "unknown".to_owned())
+        ));
+    }
+    if !python.is_file() {
+        return Err(format!(
+            "no Python at {}; run {} to install the peers, or pass --peer-python",
+            python.display(),
+            peers.join("setup.sh").display()
+        ));
+    }
+    Ok(())
+}
+
+/// The peer's script in the peers' folder.
+const PEER_SCRIPT: &str = "omnisafe_ppolag.py";
+
 /// Runs the peer, `omnisafe_ppolag.py EPOCHS THREADS` from `peers` (`../shared/peers` in this
 /// project) with `python` (the venv `setup.sh` there installs), and returns its end-to-end
 /// env-steps/s, or what went wrong. Its log folders go under `runs`.
@@ -67,7 +94,7 @@ pub fn run_peer(
     threads: usize,
     runs: &Path,
 ) -> Result<f64, String> {
-    let script = peers.join("omnisafe_ppolag.py");
+    let script = peers.join(PEER_SCRIPT);
     let out = Command::new(python)
         .arg(&script)
         .args([epochs.to_string(), threads.to_string()])
@@ -102,5 +129,23 @@ mod tests {
         let out = "torch threads in use: 1\nTOTAL learn() wall 238.1 s for 40000 env steps -> 168 env-steps/s\ninside";
         assert_eq!(peer_steps_per_s(out), Some(168.0));
         assert_eq!(peer_steps_per_s("TOTAL learn() wall 1 s"), None);
+    }
+
+    #[test]
+    fn a_missing_peer_is_named_before_the_run() {
+        let dir = std::env::temp_dir().join(format!("appo-peer-check-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let python = dir.join("python");
+        let e = check_peer(&python, &dir).unwrap_err();
+        assert!(
+            e.contains("no omnisafe_ppolag.py in") && e.contains("--peers"),
+            "{e}"
+        );
+        std::fs::write(dir.join(PEER_SCRIPT), "").unwrap();
+        let e = check_peer(&python, &dir).unwrap_err();
+        assert!(e.contains("no Python at") && e.contains("setup.sh"), "{e}");
+        std::fs::write(&python, "").unwrap();
+        assert_eq!(check_peer(&python, &dir), Ok(()));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

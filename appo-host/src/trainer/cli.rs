@@ -169,7 +169,8 @@ pub struct BenchArgs {
     /// epochs and threads, right after ours, and print the ratio.
     #[arg(long)]
     pub peer: bool,
-    /// Folder of the peer scripts.
+    /// Folder of the peer scripts (the default is this project's `../shared/peers`, seen from the
+    /// repository's root; a missing script is reported before our run starts).
     #[arg(long, default_value = "../shared/peers")]
     pub peers: PathBuf,
     /// The peers' Python (the venv of their `setup.sh`; default `~/.cache/appo-peers`).
@@ -457,6 +458,13 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), Error> {
         args.epochs,
         args.threads
     );
+    let python = args.peer_python.clone().unwrap_or_else(|| {
+        let home = std::env::var_os("HOME").unwrap_or_default();
+        PathBuf::from(home).join(".cache/appo-peers/bin/python")
+    });
+    if args.peer {
+        bench::check_peer(&python, &args.peers).map_err(Error::Peer)?;
+    }
     let report = bench::bench(
         &args.task,
         args.algo,
@@ -475,19 +483,14 @@ fn cmd_bench(args: &BenchArgs) -> Result<(), Error> {
     );
     println!("run folder: {}", r.run_dir.display());
     if args.peer {
-        let python = args.peer_python.clone().unwrap_or_else(|| {
-            let home = std::env::var_os("HOME").unwrap_or_default();
-            PathBuf::from(home).join(".cache/appo-peers/bin/python")
-        });
         let runs = args.out.join("peer");
-        match bench::run_peer(&python, &args.peers, args.epochs, args.threads, &runs) {
-            Ok(peer) => println!(
-                "peer OmniSafe 0.5 PPOLag: {peer:.0} env-steps/s; load {}; ratio {:.1}x",
-                load_average(),
-                report.steps_per_s / peer
-            ),
-            Err(e) => println!("peer failed: {e}"),
-        }
+        let peer = bench::run_peer(&python, &args.peers, args.epochs, args.threads, &runs)
+            .map_err(Error::Peer)?;
+        println!(
+            "peer OmniSafe 0.5 PPOLag: {peer:.0} env-steps/s; load {}; ratio {:.1}x",
+            load_average(),
+            report.steps_per_s / peer
+        );
     }
     Ok(())
 }

@@ -190,6 +190,9 @@ pub enum Error {
     /// A sweep plan or one of its cells cannot be run; the message names the plan file, the
     /// cell or the key.
     Sweep(String),
+    /// `appo bench --peer`: the peer cannot be run, or its run failed; the message says which
+    /// file is missing or what the peer printed.
+    Peer(String),
     /// A worker thread could not be started.
     Thread {
         /// What it was for.
@@ -338,6 +341,7 @@ impl fmt::Display for Error {
             Self::ObjectiveState(e) => write!(f, "cannot save the objective's state: {e}"),
             Self::Section { section, source } => write!(f, "config section [{section}]: {source}"),
             Self::Sweep(message) => f.write_str(message),
+            Self::Peer(message) => write!(f, "peer benchmark: {message}"),
             Self::Thread { what, source } => write!(f, "cannot start the {what} thread: {source}"),
             Self::Panicked { what } => write!(f, "the {what} thread panicked"),
             Self::Pool(e) => write!(f, "cannot build the rollout thread pool: {e}"),
