@@ -23,7 +23,7 @@
 //! - [`trust_region`]: the Fisher-vector product, conjugate gradient, the TRPO, CPO and PCPO
 //!   steps and the backtracking line search.
 //! - [`agent`]: the networks and optimiser state that one training run owns.
-//! - [`env`]: the environment trait, [`collect`]: running a policy in one to fill a buffer, and
+//! - [`env`](mod@env): the environment trait, [`collect`]: running a policy in one to fill a buffer, and
 //!   [`cmdp`]: small analytic CMDPs that run anywhere.
 //! - [`blob`]: the deployment blob (versioned, little-endian, CRC-32).
 #![no_std]

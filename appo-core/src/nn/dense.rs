@@ -83,14 +83,14 @@ impl<const I: usize, const O: usize> Dense<I, O> {
     }
 
     /// A tile of samples; each sample gets exactly the operations of [`Dense::forward_with`].
-    /// [`Dense::forward_tile_by`] with the default [`BLOCK`].
+    /// [`Dense::forward_tile_by`] with the default block size, `BLOCK`.
     #[inline(always)]
     pub fn forward_tile<A: MulAdd>(&self, x: &Tile<I>, y: &mut Tile<O>) {
         self.forward_tile_by::<A, BLOCK>(x, y);
     }
 
     /// [`Dense::forward_tile`], outputs `R` at a time, each loaded input row feeding that many
-    /// accumulators (what is left, [`BLOCK`] and then one at a time).
+    /// accumulators (what is left, `BLOCK` and then one at a time).
     #[inline(always)]
     pub fn forward_tile_by<A: MulAdd, const R: usize>(&self, x: &Tile<I>, y: &mut Tile<O>) {
         let mut o = 0;
@@ -130,14 +130,14 @@ impl<const I: usize, const O: usize> Dense<I, O> {
 
     /// Accumulates parameter gradients of the first `n` samples of a tile:
     /// `gW[o][k] += Σ_t dy[o][t]·x[k][t]`, `gb[o] += Σ_t dy[o][t]`, samples in order.
-    /// [`Dense::backward_params_by`] with the default [`BLOCK`].
+    /// [`Dense::backward_params_by`] with the default block size, `BLOCK`.
     #[inline(always)]
     pub fn backward_params<A: MulAdd>(x: &Tile<I>, dy: &Tile<O>, n: usize, grad: &mut Self) {
         Self::backward_params_by::<A, BLOCK>(x, dy, n, grad);
     }
 
-    /// [`Dense::backward_params`] in blocks of `R` weight rows × [`CHUNK`] inputs, each block's
-    /// accumulators kept in registers over the samples. With `I` not a multiple of [`CHUNK`]
+    /// [`Dense::backward_params`] in blocks of `R` weight rows × `CHUNK` inputs, each block's
+    /// accumulators kept in registers over the samples. With `I` not a multiple of `CHUNK`
     /// the last block of a row overlaps the one before and stores only its new inputs.
     #[inline(always)]
     pub fn backward_params_by<A: MulAdd, const R: usize>(
@@ -253,14 +253,14 @@ impl<const I: usize, const O: usize> Dense<I, O> {
     }
 
     /// Gradient with respect to the inputs: `dx[k][t] = Σ_o W[o][k]·dy[o][t]`, in `o` order.
-    /// [`Dense::backward_input_by`] with the default [`BLOCK`].
+    /// [`Dense::backward_input_by`] with the default block size, `BLOCK`.
     #[inline(always)]
     pub fn backward_input<A: MulAdd>(&self, dy: &Tile<O>, dx: &mut Tile<I>) {
         self.backward_input_by::<A, BLOCK>(dy, dx);
     }
 
     /// [`Dense::backward_input`], inputs `R` at a time so each loaded `dy` row feeds that many
-    /// accumulators (what is left, [`BLOCK`] and then one at a time).
+    /// accumulators (what is left, `BLOCK` and then one at a time).
     #[inline(always)]
     pub fn backward_input_by<A: MulAdd, const R: usize>(&self, dy: &Tile<O>, dx: &mut Tile<I>) {
         let mut k = 0;

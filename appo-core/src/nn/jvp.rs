@@ -23,7 +23,7 @@ impl<const I: usize, const O: usize> Dense<I, O> {
     /// The layer's tangent on a tile, `dy[o][t] = dir.b[o] + Σ_k dir.W[o][k]·x[k][t] +
     /// Σ_k W[o][k]·dx[k][t]`: the bias, then the direction's weights in `k` order, then the
     /// layer's in `k` order, each term added by `A`. `R` outputs share each input row (what is
-    /// left, [`BLOCK`] and then one at a time); the blocking changes no bit, each output's sum
+    /// left, `BLOCK` and then one at a time); the blocking changes no bit, each output's sum
     /// keeps its order.
     #[inline(always)]
     pub fn tangent_tile_by<A: MulAdd, const R: usize>(

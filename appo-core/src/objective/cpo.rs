@@ -22,7 +22,7 @@
 //! **One constraint.** The closed form solves the sub-problem for a single linear constraint;
 //! with several, the dual has no closed form, and stepping on one of them (the most violated,
 //! say) would step blindly across the others. So CPO here is for `M = 1`: [`Cpo::new`] refuses
-//! any other `M` with [`TrustRegionError::Costs`].
+//! any other `M` with [`TrustRegionError::Costs`](crate::trust_region::TrustRegionError::Costs).
 //!
 //! CPO carries no state between updates: no multiplier, nothing to checkpoint. What it shares
 //! with PCPO is in [`super::single_constraint`]; this file is its step.

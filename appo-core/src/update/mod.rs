@@ -3,19 +3,21 @@
 //! kinds. **Proximal** (APPO, PDO, PPO, EPM): one Adam step on the objective's minibatch loss in
 //! each minibatch, next to the critics', and the KL early stop after each epoch.
 //! **Trust-region** (TRPO-Lagrangian, CPO, PCPO: objectives whose [`Objective::trust_region`] is
-//! `Some`): one step per update on the whole batch ([`trust_region`]: gradients at `θ_old`,
-//! Fisher, conjugate gradient, the method's plan, the line search that reverts), taken while the
-//! critics run their epochs (they touch disjoint parameters). The algorithm only enters through
-//! [`Objective`].
+//! `Some`): one step per update on the whole batch (the private `trust_region` room: gradients
+//! at `θ_old`, Fisher and conjugate gradient from [`crate::trust_region`], the method's plan,
+//! the line search that reverts), taken while the critics run their epochs (they touch disjoint
+//! parameters). The algorithm only enters through [`Objective`].
 //!
 //! Memory is the caller's: a [`Workspace`] of slices sized for the rollout and the minibatch, so
 //! the same code runs with `Vec`s on the host and `static` arrays on a device.
 //!
-//! The rooms: [`config`] (hyper-parameters, validation, errors), [`workspace`] (memory),
-//! [`critic`] (a critic's step), [`policy`] (the proximal step: the policy loss's gradient
-//! through the Gaussian and the MLP), [`trust_region`] (the trust-region step),
-//! [`diagnostics`] (whole-rollout measurements), [`chains`] (the proximal epochs on two threads,
-//! whole epochs of two networks at a time, with this file's bits); this file holds the loop.
+//! The rooms (private modules): `config` (hyper-parameters, validation, errors: [`UpdateConfig`],
+//! [`UpdateError`]), `workspace` (memory: [`Workspace`]), `critic` (a critic's step,
+//! [`critic_gradient`]), `policy` (the proximal step: the policy loss's gradient through the
+//! Gaussian and the MLP, [`policy_gradient`]), `trust_region` (the trust-region step,
+//! [`TrustRegionReport`]), `diagnostics` (whole-rollout measurements), `chains` (the proximal
+//! epochs on two threads, whole epochs of two networks at a time, with this file's bits); this
+//! file holds the loop.
 
 mod chains;
 mod config;

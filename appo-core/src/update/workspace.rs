@@ -228,7 +228,8 @@ impl<
 
 /// Fixed-size storage for a [`Workspace`], for targets without an allocator: `N` samples, a
 /// minibatch of at most `MB`, and `T ≥ tiles_for(MB)` tiles (stable Rust cannot compute `T`
-/// from `MB` in a type; [`update`] reports a `T` that is too small as [`UpdateError::Workspace`]).
+/// from `MB` in a type; [`update`](crate::update::update) reports a `T` that is too small as
+/// [`UpdateError::Workspace`]).
 pub struct WorkspaceStorage<
     const OBS: usize,
     const H: usize,
@@ -364,7 +365,8 @@ pub(super) fn check_workspace<
 }
 
 /// Copies the observations of the samples `order` (at most [`TILE`]) into a feature-major input
-/// tile, zero-padded: what [`policy_gradient`] and [`critic_gradient`] expect in their inputs.
+/// tile, zero-padded: what [`policy_gradient`](crate::update::policy_gradient) and
+/// [`critic_gradient`](crate::update::critic_gradient) expect in their inputs.
 pub fn gather<const OBS: usize, const ACT: usize, const M: usize>(
     samples: &[Sample<OBS, ACT, M>],
     order: &[u32],

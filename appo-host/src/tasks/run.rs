@@ -62,7 +62,7 @@
 //! contact forces and inertias: torso height, torso orientation quaternion `(w, x, y, z)`, the
 //! `n` joint angles, torso linear velocity (world frame) and angular velocity (torso frame), as
 //! MuJoCo's free joint reports them, the `n` joint speeds. The ant's joints are ordered hip, knee per leg, legs front-left, back-left, back-right,
-//! front-right; the humanoid's in Gymnasium's actuator order (see [`humanoid`](super::humanoid)).
+//! front-right; the humanoid's in Gymnasium's actuator order (see [`super::humanoid`]).
 
 use appo_core::env::{ActionBounds, CostSum, Env, EnvError, Transition, check_action};
 use rapier3d::prelude::*;

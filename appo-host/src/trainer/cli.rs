@@ -25,7 +25,7 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Train a policy; writes runs/<task>-<algo>-s<seed>-<time>/.
+    /// Train a policy; writes `runs/<task>-<algo>-s<seed>-<time>/`.
     Train(TrainArgs),
     /// Evaluate a policy blob deterministically (mean action).
     Eval(EvalArgs),

@@ -10,7 +10,7 @@
 //! - [`eval`]: deterministic evaluation of a policy blob with confidence intervals;
 //! - [`export`]: the blob as a Rust module and a C header;
 //! - [`compare`]: several runs in one figure and a Table-1-like summary;
-//! - [`bench`]: end-to-end throughput in OmniSafe's PPOLag configuration;
+//! - [`bench`](mod@bench): end-to-end throughput in OmniSafe's PPOLag configuration;
 //! - [`cli`]: the clap front end;
 //! - [`error`]: why a command failed, naming the file, key or value;
 //! - [`folder`]: loading a run folder (its config checked against its checkpoint), stub folders;
@@ -19,7 +19,7 @@
 //!
 //! Tasks come from [`crate::tasks`] plus the core's analytic [`TwoContextBandit`] registered
 //! here as `bandit`, so tests can train in seconds. [`TaskRef::run`] calls a
-//! [`TaskFn`](crate::tasks::TaskFn) monomorphised for the task's type and sizes.
+//! [`TaskFn`] monomorphised for the task's type and sizes.
 
 use appo_core::cmdp::TwoContextBandit;
 use appo_core::env::CostSum;

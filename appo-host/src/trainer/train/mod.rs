@@ -14,10 +14,11 @@
 //! wall-clock time only, and since no environment state crosses an epoch boundary, a checkpoint
 //! between epochs holds the whole state of the run: resuming gives the same bits.
 //!
-//! The rooms: [`slots`] (the parallel rollout, the core's `Collector`), [`objectives`] (the
-//! objective a config names, its state and metrics), [`agent`] (fresh networks and the
-//! deployable policy), [`seeds`] (the random streams), [`run_dir`] (run folders), [`stop`]
-//! (Ctrl-C), [`progress`] (the bar); this file holds the entry points and the epoch loop.
+//! The rooms (private modules): `slots` (the parallel rollout, the core's `Collector`),
+//! `objectives` (the objective a config names, its state and metrics: [`make_objective`]),
+//! `agent` (fresh networks and the deployable policy: [`fresh_agent`], [`deployed`]), `seeds`
+//! (the random streams), `run_dir` (run folders), `stop` (Ctrl-C: [`request_stop`]),
+//! `progress` (the bar); this file holds the entry points and the epoch loop.
 
 mod agent;
 mod objectives;
