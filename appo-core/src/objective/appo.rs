@@ -68,7 +68,7 @@
 //!
 //! ```text
 //! ν   = √ Σ_i max{ e_i, −λ_i/σ̄ }²                                                   (17)
-//! σ   = min( σ̄, κ/SE )                                     (the σ in force, see below)
+//! σ   = min( σ̄, κ/SE_{k−1} )                               (the σ in force, see below)
 //! λ_i ← min( max{ λ_i + σ·min(e_i, 1/σ), 0 }, λ_max )                                 (13)
 //! σ̄   ← min(ρ σ̄, σ_max)   if ν > 1/σ̄                                                (17)
 //! ```
@@ -101,6 +101,18 @@
 //! limits per epoch). The first rollout has no difference yet; its variance is taken as
 //! `max(e², 1)` (one limit's worth). The paper's σ never decreases; the σ in force does, when
 //! the measured noise rises: this is our departure, for the measurements above.
+//!
+//! The σ a violation is stepped with is fixed before that violation is measured: `SE_{k−1}`
+//! comes from the rollouts before this one (the first has none, and its own size stands in).
+//! Folding the new measurement in first, as this code did until 2026-12-22, shrinks exactly the
+//! steps of the large excesses. Episode costs are skewed to the right (rare bursts of 15–100
+//! on `ball-circle` against a limit of 3), so the rare large positive violations moved λ with a
+//! smaller σ than the frequent small negative ones, and the integrator settled above the limit:
+//! over the second half of the 10⁷-step runs of `results/2026-12-21-appo-1e7/` the cost's mean
+//! was 0.99–1.10·b, 1.035·b over the runs (`results/2026-12-22-appo-oscillation/`); on the
+//! closed loop of the test `skewed_noise_leaves_the_mean_cost_at_the_limit` (exponential
+//! noise) 1.11·b, against 1.00·b with the σ decided beforehand. This is the stochastic-
+//! approximation rule that a step size must not depend on the sample it multiplies.
 //!
 //! # The measurement: an epoch of 30 000 steps
 //! The rules above run once per epoch on that epoch's `J_ci(π_k)`, so the epoch is the window of
@@ -367,13 +379,17 @@ impl<const M: usize> Appo<M> {
         self.state.sigma_bar = sigma;
     }
 
-    /// Takes in this rollout's relative violations: the running noise variance, then the σ in
-    /// force, `min(σ̄, κ/SE)` with `SE` the largest standard error over the costs.
+    /// Takes in this rollout's relative violations: the σ in force, `min(σ̄, κ/SE)` with `SE`
+    /// the largest standard error over the costs *as measured before this rollout*, then the
+    /// running noise variance with this rollout folded in. (The first rollout has no earlier
+    /// measurement; its own size stands in, see "σ in force".)
     fn measure(&mut self, excess: [f32; M]) {
         let beta = self.config.noise_memory;
         let state = &mut self.state;
+        let first = state.measured == 0;
+        let earlier = largest(&state.noise_var);
         for i in 0..M {
-            state.noise_var[i] = if state.measured == 0 {
+            state.noise_var[i] = if first {
                 // No difference yet: one limit's worth of uncertainty, |e| ≤ 1 typical.
                 math::max(excess[i] * excess[i], 1.0)
             } else {
@@ -383,10 +399,11 @@ impl<const M: usize> Appo<M> {
         }
         state.excess = excess;
         state.measured = state.measured.saturating_add(1);
-        let mut var = 0.0f32;
-        for &v in &state.noise_var {
-            var = math::max(var, v);
-        }
+        let var = if first {
+            largest(&state.noise_var)
+        } else {
+            earlier
+        };
         let se = math::sqrt(var);
         state.sigma = if self.config.noise_step < state.sigma_bar * se {
             self.config.noise_step / se
@@ -394,6 +411,15 @@ impl<const M: usize> Appo<M> {
             state.sigma_bar
         };
     }
+}
+
+/// The largest of the (non-negative) variances.
+fn largest<const M: usize>(var: &[f32; M]) -> f32 {
+    let mut out = 0.0f32;
+    for &v in var {
+        out = math::max(out, v);
+    }
+    out
 }
 
 impl<const M: usize> Objective<M> for Appo<M> {
@@ -830,31 +856,35 @@ mod tests {
         close(m.lambda[0], 0.51, "λ0 1");
         close(m.lambda[1], 0.47, "λ1 1");
         assert_eq!(m.sigma_bar, 0.2);
-        // e = (0.4, −0.6), differences (0.2, 0): variances (0.5·1 + 0.5·0.02, 0.5·1 + 0) =
-        // (0.51, 0.5), SE √0.51, σ = 0.05/√0.51 = 0.070014; ν = √(0.16 + 0.36) = 0.7211.
+        // e = (0.4, −0.6): σ from the variance measured before it (1, SE 1) is again 0.05,
+        // λ = (0.51 + 0.05·0.4, 0.47 − 0.05·0.6); then the differences (0.2, 0) give variances
+        // (0.5·1 + 0.5·0.02, 0.5·1 + 0) = (0.51, 0.5); ν = √(0.16 + 0.36) = 0.7211.
         a.before_update(&costs([35.0, 10.0]));
         let m = *a.state();
+        close(m.sigma, 0.05, "σ 2");
         close(m.noise_var[0], 0.51, "var0 2");
         close(m.noise_var[1], 0.5, "var1 2");
-        close(m.sigma, 0.070_014, "σ 2");
         close(m.nu, 0.721_110_3, "ν 2");
-        close(m.lambda[0], 0.538_005_6, "λ0 2");
-        close(m.lambda[1], 0.427_991_6, "λ1 2");
-        // e = (7, −0.6): variance 0.5·0.51 + 0.5·0.5·6.6² = 11.145, σ = 0.05/√11.145 = 0.014977;
-        // ν = √(49 + 0.36) = 7.0257 > 5, so σ̄ = 0.3; λ0 = 0.538006 + 0.014977·7.
+        close(m.lambda[0], 0.53, "λ0 2");
+        close(m.lambda[1], 0.44, "λ1 2");
+        // e = (7, −0.6): σ = 0.05/√0.51 = 0.070014 (the jump does not shrink its own step),
+        // λ0 = 0.53 + 0.070014·7; the variance becomes 0.5·0.51 + 0.5·0.5·6.6² = 11.145;
+        // ν = √(49 + 0.36) = 7.0257 > 5, so σ̄ = 0.3.
         a.before_update(&costs([200.0, 10.0]));
         let m = *a.state();
+        close(m.sigma, 0.070_014, "σ 3");
         close(m.noise_var[0], 11.145, "var0 3");
-        close(m.sigma, 0.014_977_18, "σ 3");
         close(m.nu, 7.025_667, "ν 3");
-        close(m.lambda[0], 0.642_845_8, "λ0 3");
-        close(m.lambda[1], 0.419_005_3, "λ1 3");
+        close(m.lambda[0], 1.020_098, "λ0 3");
+        close(m.lambda[1], 0.397_991_6, "λ1 3");
         close(m.sigma_bar, 0.3, "σ̄ 3");
-        // Again e = (7, −0.6): variance halves to 5.5725, σ = 0.021181; σ̄ = min(0.45, 0.4).
+        // Again e = (7, −0.6): σ = 0.05/√11.145 = 0.014977; the variance halves to 5.5725;
+        // σ̄ = min(0.45, 0.4).
         a.before_update(&costs([200.0, 10.0]));
         let m = *a.state();
-        close(m.sigma, 0.021_180_93, "σ 4");
-        close(m.lambda[0], 0.791_112_3, "λ0 4");
+        close(m.sigma, 0.014_977_18, "σ 4");
+        close(m.noise_var[0], 5.5725, "var0 4");
+        close(m.lambda[0], 1.124_938_3, "λ0 4");
         assert_eq!(m.sigma_bar, 0.4);
         // A non-finite cost changes nothing.
         a.before_update(&costs([f32::NAN, 10.0]));
@@ -863,8 +893,9 @@ mod tests {
 
     /// A quiet measurement leaves σ = σ̄ (the noise bound κ/SE does not bind), and the
     /// multiplier moves by σ̄·e. β = 0, κ = 0.5, σ̄ = 1: the first rollout (e = 0, prior
-    /// variance 1) has σ = 0.5/1; the second (e = 0.5) has variance 0.5·0.5² = 0.125, SE 0.354,
-    /// κ ≥ σ̄·SE, so σ = σ̄ = 1 and λ = 1·0.5.
+    /// variance 1) has σ = 0.5/1, and so has the second (e = 0.5, stepped with the variance
+    /// known before it: λ = 0.5·0.5), whose variance is 0.5·0.5² = 0.125, SE 0.354, so κ ≥ σ̄·SE
+    /// and the third (e = 0.5) has σ = σ̄ = 1: λ = 0.25 + 1·0.5.
     #[test]
     fn sigma_is_sigma_bar_when_the_noise_bound_does_not_bind() {
         let mut a = Appo::<1>::new(AppoConfig {
@@ -883,8 +914,71 @@ mod tests {
         assert_eq!(a.state().lambda[0], 0.0);
         a.before_update(&at(37.5));
         assert!((a.state().noise_var[0] - 0.125).abs() < 1e-7);
+        assert_eq!(a.state().sigma, 0.5);
+        assert!((a.state().lambda[0] - 0.25).abs() < 1e-6);
+        a.before_update(&at(37.5));
+        assert_eq!(a.state().noise_var[0], 0.0);
         assert_eq!(a.state().sigma, 1.0);
-        assert!((a.state().lambda[0] - 0.5).abs() < 1e-6);
+        assert!((a.state().lambda[0] - 0.75).abs() < 1e-6);
+    }
+
+    /// The σ a rollout's violation is stepped with is fixed before that violation is seen:
+    /// the same history then any excess gives the same σ. (A σ that folded the new
+    /// measurement's spread in would shrink exactly the steps of the large, rare excesses.)
+    #[test]
+    fn the_sigma_in_force_does_not_depend_on_the_violation_it_steps() {
+        let history = [30.0f32, 22.0, 41.0, 19.0];
+        let at = |cost: f32| CostEstimate {
+            episode_cost: [cost],
+            limit: [25.0],
+            horizon: 1000.0,
+        };
+        let mut base = Appo::<1>::new(AppoConfig::default()).unwrap();
+        for c in history {
+            base.before_update(&at(c));
+        }
+        let mut sigmas = std::vec::Vec::new();
+        for c in [0.0f32, 25.0, 30.0, 300.0] {
+            let mut a = base;
+            a.before_update(&at(c));
+            sigmas.push(a.state().sigma);
+        }
+        assert!(sigmas.iter().all(|&s| s == sigmas[0]), "{sigmas:?}");
+        assert!(
+            sigmas[0] < base.config().sigma_init,
+            "the bound binds: {sigmas:?}"
+        );
+    }
+
+    /// Closed loop, skewed noise: each rollout's cost is the limit times a mean that follows λ
+    /// through a lag (λ* = 5 gives the limit) times an exponential variate (mean 1, the
+    /// right-skewed spread of episode costs made of rare bursts). Over the second half of
+    /// 20 000 updates the mean cost is within 3% of the limit; stepping each violation with a
+    /// σ that had already folded that violation in gave 1.11·b here (the large excesses
+    /// shrank their own steps).
+    #[test]
+    fn skewed_noise_leaves_the_mean_cost_at_the_limit() {
+        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut rng = crate::rng::Rng::new(7);
+        let (limit, n) = (3.0f32, 20_000);
+        let mut mean = 2.0f32;
+        let mut sum = 0.0f64;
+        for k in 0..n {
+            let target = libm::expf(-0.15 * (a.state().lambda[0] - 5.0));
+            mean += 0.1 * (target - mean);
+            let burst = -libm::logf(1.0 - rng.uniform());
+            let cost = limit * mean * burst;
+            a.before_update(&CostEstimate {
+                episode_cost: [cost],
+                limit: [limit],
+                horizon: 1.0,
+            });
+            if k >= n / 2 {
+                sum += f64::from(cost / limit);
+            }
+        }
+        let ratio = sum / f64::from(n / 2);
+        assert!((ratio - 1.0).abs() < 0.03, "mean cost {ratio}·b");
     }
 
     /// The first rollout's variance is `max(e², 1)`: e = 3 gives SE 3 and σ = κ/3.
