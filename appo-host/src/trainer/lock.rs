@@ -16,6 +16,10 @@ use super::{Error, io_error};
 /// File name of the lock in a run folder.
 pub const FILE_NAME: &str = "run.lock";
 
+/// How long a lock that names this process is retried (see [`RunLock::acquire`]); a fork's
+/// window before its exec is far shorter.
+pub const OWN_LOCK_WAIT: std::time::Duration = std::time::Duration::from_millis(500);
+
 /// Longest holder description read back from a lock file.
 const MAX_HOLDER_BYTES: u64 = 256;
 
@@ -64,18 +68,33 @@ fn read_holder(file: &mut File) -> String {
 
 impl RunLock {
     /// Locks the run folder `dir`, or fails with [`Error::Locked`] naming the holder.
+    ///
+    /// A lock whose file names this very process may be one it has just let go: a `flock`
+    /// belongs to the open file description, which a child forked by another thread shares until
+    /// it execs (and closes it, `O_CLOEXEC`). Such a lock is retried for up to [`OWN_LOCK_WAIT`]
+    /// before the folder is refused. (Seen under load: a test that trains, drops the lock and
+    /// resumes at once, while other tests spawn the CLI.)
     pub fn acquire(dir: &Path) -> Result<RunLock, Error> {
         let path = dir.join(FILE_NAME);
         let mut file = open(&path)?;
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => {
-                return Err(Error::Locked {
-                    dir: dir.to_owned(),
-                    holder: read_holder(&mut file),
-                });
+        let own = holder();
+        let start = std::time::Instant::now();
+        loop {
+            match file.try_lock() {
+                Ok(()) => break,
+                Err(TryLockError::WouldBlock) => {
+                    let held_by = read_holder(&mut file);
+                    file.rewind().map_err(io_error(&path))?;
+                    if held_by != own || start.elapsed() >= OWN_LOCK_WAIT {
+                        return Err(Error::Locked {
+                            dir: dir.to_owned(),
+                            holder: held_by,
+                        });
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(5));
+                }
+                Err(TryLockError::Error(e)) => return Err(io_error(&path)(e)),
             }
-            Err(TryLockError::Error(e)) => return Err(io_error(&path)(e)),
         }
         Self::claim(file, &path)
     }
@@ -127,6 +146,17 @@ mod tests {
         assert!(err.to_string().contains(&pid), "{err}");
         drop(first);
         assert!(!is_held(&dir));
+        // A lock naming this process that is let go within the wait (a forked child's copy of
+        // the file description, closed at its exec) is taken.
+        let held = open(&dir.join(FILE_NAME)).unwrap();
+        held.lock().unwrap();
+        let release = std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+            drop(held);
+        });
+        let taken = RunLock::acquire(&dir).unwrap();
+        release.join().unwrap();
+        drop(taken);
         let again = RunLock::acquire_new(&dir).unwrap();
         assert!(is_held(&dir));
         drop(again);
