@@ -115,13 +115,16 @@ fn small_run_writes_every_file_with_sane_contents() {
         "{sigma:?}"
     );
     // The σ in force of each update is min(σ̄, κ/SE) with the σ̄ the update started from (the
-    // row before's, σ_0 for the first) and this rollout's SE.
+    // row before's, σ_0 for the first) and the SE measured before this rollout (the row
+    // before's; the first rollout has none and uses its own).
     let se = table.column("violation_se").unwrap();
     let mut previous_bar = sigma_init;
+    let mut previous_se = se[0] as f32;
     for ((&s, &se), &bar) in sigma.iter().zip(&se).zip(&sigma_bar) {
-        let want = previous_bar.min(config.appo.noise_step / se as f32);
+        let want = previous_bar.min(config.appo.noise_step / previous_se);
         assert!((s as f32 - want).abs() <= 1e-6 * want, "σ {s} vs {want}");
         previous_bar = bar as f32;
+        previous_se = se as f32;
     }
 
     let svg = fs::read_to_string(dir.join("curves.svg")).unwrap();
