@@ -112,7 +112,11 @@
 //! was 0.99–1.10·b, 1.035·b over the runs (`results/2026-12-22-appo-oscillation/`); on the
 //! closed loop of the test `skewed_noise_leaves_the_mean_cost_at_the_limit` (exponential
 //! noise) 1.11·b, against 1.00·b with the σ decided beforehand. This is the stochastic-
-//! approximation rule that a step size must not depend on the sample it multiplies.
+//! approximation rule that a step size must not depend on the sample it multiplies. On the
+//! tasks (`results/2026-12-22-appo-damping/`, 5·10⁶ steps, 3 seeds at the 6 limits of
+//! `ball-circle` and `point-goal`) the second-half median moved from 1.035 to 1.024·b and the
+//! tracking error from 0.552 to 0.529·b: in the predicted direction, within those runs' noise;
+//! `ant-run` (2 M steps), where the bound no longer binds once λ moves, is unchanged.
 //!
 //! # The measurement: an epoch of 30 000 steps
 //! The rules above run once per epoch on that epoch's `J_ci(π_k)`, so the epoch is the window of
