@@ -53,6 +53,7 @@ def summary(path, b, epochs):
     return {
         "final": statistics.fmean(cost[tenth]),
         "track": statistics.fmean(abs(c - 1.0) for c in cost[half]),
+        "half": statistics.fmean(cost[half]),
         "ret": statistics.fmean(ret[tenth]),
         "lam": float(rows[-1]["lambda"]),
         "sig": (sig[9], sig[49], sig[-1]),
