@@ -6,6 +6,8 @@
 //! contracts `a * b + c` into a fused multiply-add, and IEEE-754 rounds `+ − × ÷ √` exactly, so
 //! plain arithmetic is reproducible as written.
 
+use crate::nn::{MulAdd, Separate};
+
 /// Hyperbolic tangent: a [13/6] rational minimax approximation on `[−7.905, 7.905]` (the
 /// coefficients of Eigen's `generic_fast_tanh_float`), `x` itself below `4e-4`, `±1` beyond.
 ///
@@ -18,8 +20,17 @@
 /// tile on the host, and gives the same bits on every IEEE-754 target.
 #[inline]
 pub fn tanh(x: f32) -> f32 {
+    tanh_with::<Separate>(x)
+}
+
+/// [`tanh`] with the multiply-accumulates of its two polynomials rounded by `A`: with
+/// [`Separate`] it is [`tanh`]; with a fused `A` it is what the host's training kernels run (see
+/// `nn::mul_add`), within the same error bound (tested), nine roundings fewer and a shorter
+/// chain of dependent operations before the division.
+#[inline(always)]
+pub fn tanh_with<A: MulAdd>(x: f32) -> f32 {
     const CLAMP: f32 = 7.905_311;
-    const A: [f32; 7] = [
+    const P: [f32; 7] = [
         4.893_524_6e-3,
         6.372_619e-4,
         1.485_722_4e-5,
@@ -28,24 +39,21 @@ pub fn tanh(x: f32) -> f32 {
         2.000_188e-13,
         -2.760_768_5e-16,
     ];
-    const B: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_4e-6];
+    const Q: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347_1e-4, 1.198_258_4e-6];
     // Below 4e-4 the result is `x` itself: evaluate the rational form at 0 there, so that no
-    // intermediate (`x²`, `A[6]·x²`, …) is subnormal.
+    // intermediate (`x²`, `P[6]·x²`, …) is subnormal.
     let small = x.abs() < 4e-4;
     let c = if small { 0.0 } else { x.clamp(-CLAMP, CLAMP) };
     let x2 = c * c;
-    let mut p = A[6];
-    p = p * x2 + A[5];
-    p = p * x2 + A[4];
-    p = p * x2 + A[3];
-    p = p * x2 + A[2];
-    p = p * x2 + A[1];
-    p = p * x2 + A[0];
+    let mut p = P[6];
+    for &a in P[..6].iter().rev() {
+        p = A::mul_add(p, x2, a);
+    }
     p *= c;
-    let mut q = B[3];
-    q = q * x2 + B[2];
-    q = q * x2 + B[1];
-    q = q * x2 + B[0];
+    let mut q = Q[3];
+    for &b in Q[..3].iter().rev() {
+        q = A::mul_add(q, x2, b);
+    }
     if !small {
         p / q
     } else if x.abs() < FLUSH {
@@ -166,6 +174,7 @@ pub fn pow(x: f32, y: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::nn::Fused;
 
     #[test]
     fn sqrt_is_correctly_rounded() {
@@ -206,6 +215,13 @@ mod tests {
 
     #[test]
     fn tanh_error_bound_and_shape() {
+        tanh_bound_and_shape::<Separate>();
+        tanh_bound_and_shape::<Fused>();
+    }
+
+    /// [`tanh_with`]'s error bound, oddness, range and small-input rule for one rounding.
+    fn tanh_bound_and_shape<A: MulAdd>() {
+        let tanh = tanh_with::<A>;
         let n = 400_000;
         let mut worst = 0.0f64;
         for i in 0..=n {
@@ -226,5 +242,41 @@ mod tests {
         assert_eq!(tanh(FLUSH * 0.5).to_bits(), 0.0f32.to_bits());
         assert_eq!(tanh(-1e-30).to_bits(), (-0.0f32).to_bits());
         assert_eq!(tanh(f32::from_bits(1)).to_bits(), 0.0f32.to_bits());
+    }
+
+    /// The fused form is Horner's rule with one rounding per step, written out here with
+    /// [`fma`]; the separate form is [`tanh`]. They differ in the last bits of some values.
+    #[test]
+    fn fused_tanh_is_horner_with_one_rounding_per_step() {
+        let by_hand = |x: f32| {
+            let c = x.clamp(-7.905_311, 7.905_311);
+            let y = c * c;
+            let mut p = -2.760_768_5e-16;
+            for a in [2.000_188e-13, -8.604_672e-11, 5.122_297e-8, 1.485_722_4e-5] {
+                p = fma(p, y, a);
+            }
+            p = fma(fma(p, y, 6.372_619e-4), y, 4.893_524_6e-3) * c;
+            let q = fma(
+                fma(fma(1.198_258_4e-6, y, 1.185_347_1e-4), y, 2.268_434_6e-3),
+                y,
+                4.893_525e-3,
+            );
+            p / q
+        };
+        let mut differ = 0;
+        for i in 0..=20_000 {
+            let x = -9.0 + 18.0 * i as f32 / 20_000.0;
+            if x.abs() < 4e-4 {
+                continue;
+            }
+            assert_eq!(
+                tanh_with::<Fused>(x).to_bits(),
+                by_hand(x).to_bits(),
+                "x = {x}"
+            );
+            assert_eq!(tanh_with::<Separate>(x).to_bits(), tanh(x).to_bits());
+            differ += usize::from(tanh(x) != tanh_with::<Fused>(x));
+        }
+        assert!(differ > 100, "only {differ} of 20 000 values differ");
     }
 }

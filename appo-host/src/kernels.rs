@@ -198,8 +198,8 @@ macro_rules! compiled_for {
             }
 
             #[target_feature(enable = $features)]
-            pub(super) fn tanh<const F: usize>(tile: &mut Tile<F>) {
-                PORTABLE.tanh(tile);
+            pub(super) fn tanh<A: MulAdd, const F: usize>(tile: &mut Tile<F>) {
+                Portable::<A>::new().tanh(tile);
             }
 
             #[target_feature(enable = $features)]
@@ -332,7 +332,7 @@ impl<A: MulAdd> Kernels for Detected<A> {
     }
 
     fn tanh<const F: usize>(&self, tile: &mut Tile<F>) {
-        dispatch!(self, tanh::<F>, tile)
+        dispatch!(self, tanh::<A, F>, tile)
     }
 
     fn tanh_backward<const F: usize>(&self, h: &Tile<F>, d: &mut Tile<F>) {

@@ -158,7 +158,7 @@ impl<A: MulAdd> Kernels for Portable<A> {
 
     #[inline(always)]
     fn tanh<const F: usize>(&self, tile: &mut Tile<F>) {
-        tanh_in_place(tile);
+        tanh_in_place::<A, F>(tile);
     }
 
     #[inline(always)]

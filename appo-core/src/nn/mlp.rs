@@ -46,9 +46,9 @@ impl<const H: usize, const O: usize> Default for MlpCache<H, O> {
 /// `tanh` of every value of a tile. (One flat loop: with a loop per feature row, LLVM may
 /// vectorise across rows with gathers.)
 #[inline(always)]
-pub(super) fn tanh_in_place<const F: usize>(tile: &mut Tile<F>) {
+pub(super) fn tanh_in_place<A: MulAdd, const F: usize>(tile: &mut Tile<F>) {
     for v in tile.as_flattened_mut() {
-        *v = math::tanh(*v);
+        *v = math::tanh_with::<A>(*v);
     }
 }
 
@@ -83,10 +83,10 @@ impl<const I: usize, const H: usize, const O: usize> Mlp<I, H, O> {
     pub fn forward_with<A: MulAdd>(&self, x: &[f32; I]) -> [f32; O] {
         let mut h1 = [0.0; H];
         self.l1.forward_with::<A>(x, &mut h1);
-        h1.iter_mut().for_each(|v| *v = math::tanh(*v));
+        h1.iter_mut().for_each(|v| *v = math::tanh_with::<A>(*v));
         let mut h2 = [0.0; H];
         self.l2.forward_with::<A>(&h1, &mut h2);
-        h2.iter_mut().for_each(|v| *v = math::tanh(*v));
+        h2.iter_mut().for_each(|v| *v = math::tanh_with::<A>(*v));
         let mut y = [0.0; O];
         self.l3.forward_with::<A>(&h2, &mut y);
         y

@@ -25,6 +25,9 @@
 //! deployed policy's inference, the on-device learning the QEMU test checks); host training
 //! runs fused kernels (appo-host's trainer), which the device never runs: the same bits on every
 //! host copy, fewer instructions, and the option open for kernels shaped for the FMA latency.
+//! The tanh of the hidden layers follows the kernels' rounding ([`math::tanh_with`]): fused in
+//! host training, 4 % off the minibatch-64 update on a Zen 3 (AVX2 copy, 0.463–0.465 s →
+//! 0.442–0.447 s, three interleaved rounds, 2026-12-22), separate wherever a device is involved.
 
 use crate::math;
 
