@@ -244,6 +244,18 @@ mod tests {
         assert_eq!(tanh(f32::from_bits(1)).to_bits(), 0.0f32.to_bits());
     }
 
+    /// The switch to `x` itself is strictly below 4e-4: at 4e-4 the rational form runs (three
+    /// ulp below `x`, the documented dip), one float below it the result is `x`.
+    #[test]
+    fn tanh_returns_x_strictly_below_the_switch() {
+        let at = 4e-4f32;
+        let below = f32::from_bits(at.to_bits() - 1);
+        assert_eq!(tanh(below).to_bits(), below.to_bits());
+        assert_eq!(tanh(at).to_bits(), at.to_bits() - 3);
+        assert_eq!(tanh(-at).to_bits(), (-at).to_bits() - 3);
+        assert_eq!(tanh_with::<Fused>(below).to_bits(), below.to_bits());
+    }
+
     /// The fused form is Horner's rule with one rounding per step, written out here with
     /// [`fma`]; the separate form is [`tanh`]. They differ in the last bits of some values.
     #[test]
