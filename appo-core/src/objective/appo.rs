@@ -159,6 +159,19 @@
 //! (σ = 1 above), `ball-circle` and `point-goal` at their default limits, and checked on the
 //! analytic bandit at limits 0.5, 1 and 2 (final cost within 2% of each, `cmdp::learning`).
 //!
+//! # Robustness (the paper's Appendix C)
+//! Measured on this rule (`results/2026-12-22-appo-robustness/`, default limits, 2 M steps,
+//! seeds 0–2, one hyper-parameter changed at a time). On `ball-circle` and `point-goal` the σ in
+//! force is the noise bound `κ/SE` in every epoch (0.014–0.41 against σ̄ = 1…10), so σ̄₀ ×½…×4
+//! and ρ 1.05 or 1.5 leave λ, σ, every cost and every return identical to the bit: only σ̄ and ν
+//! differ (σ̄₀ ×¼ on `point-goal` binds in two seeds of three: 0.71 against 0.80·b). What
+//! these noisy tasks do feel is κ: ×½ gives 1.77 and 0.84·b, ×2 1.14 and 0.53·b, against 0.80
+//! and 0.80·b at κ = 0.1. On `ant-run`, whose measurement is quiet, σ̄ is in force (σ = σ̄ in 45
+//! of 67 epochs at σ̄₀ = 1) and σ̄₀ ×¼…×4 end at 0.99–1.05·b, κ ×½ and ×2 at 1.00·b, tracking
+//! error 0.01–0.07·b against PDO's 0.31. So the penalty's start and growth do not matter where
+//! the noise bound binds and matter little where it does not; κ, our departure, is the one to
+//! keep (on the noisy tasks ×½ or ×2 moves the final cost by tens of percent at this budget).
+//!
 //! # Where these measurements come from
 //! The task runs cited here were made on 2026-12-15 (`results/2026-12-15-appo-precision-attempt/`,
 //! its `README.md` and `dev/`), on code whose `ant-run` cost was the undiscounted episode sum of
