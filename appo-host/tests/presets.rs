@@ -42,6 +42,7 @@ fn paper_preset_is_the_authors_code() {
         (0.1, 1.1, 0.1)
     );
     assert!(c.appo.noise_step >= 1e30, "no noise bound on the code's σ");
+    assert_eq!(c.appo.noise_margin, 0.0, "no noise margin in the code");
     assert_eq!(
         c.update.minibatch, c.steps_per_epoch,
         "full-batch policy steps"

@@ -9,12 +9,13 @@
 //! L_R(θ)    = mean_t min( r_t(θ)·A^R_t,    clip(r_t(θ), 1−ε, 1+ε)·A^R_t    )      (14)
 //! L_ci(θ)   = mean_t max( r_t(θ)·A^ci_t,   clip(r_t(θ), 1−ε, 1+ε)·A^ci_t   )      (15)
 //! e_i       = (J_ci(π_k) − b_i) / s_i,     s_i = b_i  (1 if b_i = 0)
-//! φ_i(θ)    = e_i + H·(L_ci(θ) − mean_t A^ci_t) / s_i
+//! φ_i(θ)    = e_i + m_i + H·(L_ci(θ) − mean_t A^ci_t) / s_i
 //! P(λ,φ)    = σ/2 · ( max{ λ/σ + φ, 0 }² − λ²/σ² )
 //! L(θ,λ,σ)  = −L_R(θ) + Σ_i (s_i/H) · P(λ_i, φ_i(θ))                                (16)
 //! ```
 //!
-//! Its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
+//! (`m_i ≥ 0` is a margin for the measurement's noise, "A margin for the noise" below; with
+//! `m = 0` this is the paper's φ.) Its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
 //! surrogate is weighted by `(λ_i + σ φ_i)₊`, the multiplier the next update would give. λ is
 //! thus a weight on the centred per-step cost advantages next to the standardised reward
 //! advantages, the same kind of number as PDO's multiplier (measured at the limit: 2.5–6 on
@@ -67,9 +68,10 @@
 //! steps. With `e_i` this rollout's relative violation, λ^k and σ̄_k those in force:
 //!
 //! ```text
-//! ν   = √ Σ_i max{ e_i, −λ_i/σ̄ }²                                                   (17)
+//! m_i = c·min( SE_{i,k−1}, 1 )                             (the margin, see below)
+//! ν   = √ Σ_i max{ e_i + m_i, −λ_i/σ̄ }²                                             (17)
 //! σ   = min( σ̄, κ/SE_{k−1} )                               (the σ in force, see below)
-//! λ_i ← min( max{ λ_i + σ·min(e_i, 1/σ), 0 }, λ_max )                                 (13)
+//! λ_i ← min( max{ λ_i + σ·min(e_i + m_i, 1/σ), 0 }, λ_max )                           (13)
 //! σ̄   ← min(ρ σ̄, σ_max)   if ν > 1/σ̄                                                (17)
 //! ```
 //!
@@ -118,6 +120,33 @@
 //! tracking error from 0.552 to 0.529·b: in the predicted direction, within those runs' noise;
 //! `ant-run` (2 M steps), where the bound no longer binds once λ moves, is unchanged.
 //!
+//! # A margin for the noise
+//! The rules above are an integrator: λ stops moving where the mean measured violation is 0, so
+//! the cost settles at the limit *in expectation*, and any window of it is above the limit about
+//! half of the time. How far is set by the noise of the measurement itself, not by the
+//! controller: over the last tenth of the 10⁷-step runs of `results/2026-12-22-appo-damping/`
+//! (33 epochs of 30 000 steps, 3 seeds), the epoch-to-epoch standard deviation of `J_c/b` is
+//! 0.57–0.65 on `ball-circle` and 0.26–0.50 on `point-goal`, so even 99 independent epochs leave
+//! the three seeds' mean of the final cost with a standard error of 0.06 and 0.03–0.05·b. A
+//! controller centred exactly on the limit then ends above 1.02·b in about a third of such
+//! measurements however well it controls; the seeds' final costs (0.79–1.33·b at `ball-circle`
+//! 2.1) show it. We tighten the constraint by the measured noise: the rules and φ use
+//! `e_i + m_i`, `m_i = c·min(SE_i, 1)`, so the cost settles `c` standard errors of one epoch
+//! below the limit (equivalently: the mean of `1/c²` epochs sits one of *its* standard errors
+//! below). `SE_i` is the same running estimate as in the noise bound, each cost's own, measured
+//! before this rollout (so a large excess does not move its own margin); it is capped at one
+//! limit so that the early epochs, whose violations change by tens of limits, cannot ask for a
+//! negative cost, and a limit of 0 (a cost that cannot be undercut) has no margin. Where the
+//! noise bound binds (σ = κ/SE) the margin adds a constant `c·κ` to each step of λ; where the
+//! measurement is quiet the margin vanishes with it: `ant-run`'s SE of ~0.02 gives 0.3% of the
+//! limit. c = 0.15 was chosen on `ball-circle` and `point-goal` at their default limits and
+//! 0.7×, 1.4× (seeds 0–2): with their SE of 0.2–0.55 it puts the centre at 0.92–0.97·b, inside
+//! [0.85, 1.02]·b with the seeds' scatter to spare on either side; `m = 0` (`noise_margin = 0`)
+//! is the paper's rule. This is a departure from the text (a tightened constraint, as in the
+//! chance-constrained view of `J_c ≤ b`), and the only one that moves where the cost settles.
+//! The closed-loop test `the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise`
+//! checks that it settles at `(1 − m)·b`.
+//!
 //! # The measurement: an epoch of 30 000 steps
 //! The rules above run once per epoch on that epoch's `J_ci(π_k)`, so the epoch is the window of
 //! the estimator, and the noise bound turns its noise directly into slowness: the multiplier's
@@ -155,13 +184,15 @@
 //!
 //! # Defaults
 //! σ̄_0 = 1 (the threshold is a violation of 100% of the limit), ρ = 1.1, σ_max = 10, κ = 0.1,
-//! β = 0.8, λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0 runs of `ant-run`
-//! (σ = 1 above), `ball-circle` and `point-goal` at their default limits, and checked on the
-//! analytic bandit at limits 0.5, 1 and 2 (final cost within 2% of each, `cmdp::learning`).
+//! β = 0.8, c = 0.15, λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0 runs of
+//! `ant-run` (σ = 1 above), `ball-circle` and `point-goal` at their default limits (c from seeds
+//! 0–2 at three limits each, above), and checked on the analytic bandit at limits 0.5, 1 and 2
+//! (final cost within 2% of each with the margin in force, `cmdp::learning`: the bandit's
+//! measurement is quiet, so its margin is small).
 //!
 //! # Robustness (the paper's Appendix C)
-//! Measured on this rule (`results/2026-12-22-appo-robustness/`, default limits, 2 M steps,
-//! seeds 0–2, one hyper-parameter changed at a time). On `ball-circle` and `point-goal` the σ in
+//! Measured on this rule before the margin, i.e. with c = 0 (`results/2026-12-22-appo-robustness/`,
+//! default limits, 2 M steps, seeds 0–2, one hyper-parameter changed at a time). On `ball-circle` and `point-goal` the σ in
 //! force is the noise bound `κ/SE` in every epoch (0.014–0.41 against σ̄ = 1…10), so σ̄₀ ×½…×4
 //! and ρ 1.05 or 1.5 leave λ, σ, every cost and every return identical to the bit: only σ̄ and ν
 //! differ (σ̄₀ ×¼ on `point-goal` binds in two seeds of three: 0.71 against 0.80·b). What
@@ -218,12 +249,16 @@ pub struct AppoConfig {
     pub noise_step: f32,
     /// β ∈ [0, 1): the memory of the running estimate of that standard error, per epoch.
     pub noise_memory: f32,
+    /// c ≥ 0: the rules hold the cost `c·min(SE_i, 1)` limits below the limit, `SE_i` the
+    /// standard error of one measured relative violation (0 turns the margin off; see
+    /// "A margin for the noise").
+    pub noise_margin: f32,
     /// Update λ by eq. (13); `false` is the exterior-point ablation (λ stays 0).
     pub update_lambda: bool,
 }
 
 impl Default for AppoConfig {
-    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8; see the module doc for the
+    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8, c = 0.15; see the module doc for the
     /// measurements behind each.
     fn default() -> Self {
         Self {
@@ -234,6 +269,7 @@ impl Default for AppoConfig {
             sigma_max: 10.0,
             noise_step: 0.1,
             noise_memory: 0.8,
+            noise_margin: 0.15,
             update_lambda: true,
         }
     }
@@ -256,6 +292,8 @@ pub enum AppoConfigError {
     NoiseStep(f32),
     /// β must lie in `[0, 1)`.
     NoiseMemory(f32),
+    /// c must be finite and non-negative.
+    NoiseMargin(f32),
 }
 
 impl core::fmt::Display for AppoConfigError {
@@ -268,6 +306,7 @@ impl core::fmt::Display for AppoConfigError {
             Self::LambdaMax(v) => write!(f, "lambda_max must be >= lambda_init, got {v}"),
             Self::NoiseStep(v) => write!(f, "noise_step must be > 0, got {v}"),
             Self::NoiseMemory(v) => write!(f, "noise_memory must lie in [0, 1), got {v}"),
+            Self::NoiseMargin(v) => write!(f, "noise_margin must be >= 0, got {v}"),
         }
     }
 }
@@ -315,6 +354,9 @@ pub struct AppoState<const M: usize> {
     pub nu: f32,
     /// This rollout's relative violations `e_i = (J_ci(π_k) − b_i)/s_i`.
     pub excess: [f32; M],
+    /// The margin `m_i = c·min(SE_i, 1)` of this update (0 for a limit of 0), `SE_i` as measured
+    /// before this rollout: the rules and φ use `e_i + m_i`.
+    pub margin: [f32; M],
     /// Running mean of `(e_k − e_{k−1})²/2` per cost: the variance of one measurement of `e`.
     pub noise_var: [f32; M],
     /// Rollouts measured so far (0: `excess` and `noise_var` hold nothing yet).
@@ -352,6 +394,9 @@ impl<const M: usize> Appo<M> {
         if !(0.0..1.0).contains(&config.noise_memory) {
             return Err(AppoConfigError::NoiseMemory(config.noise_memory));
         }
+        if !(config.noise_margin.is_finite() && config.noise_margin >= 0.0) {
+            return Err(AppoConfigError::NoiseMargin(config.noise_margin));
+        }
         let lambda = if config.update_lambda {
             config.lambda_init
         } else {
@@ -365,6 +410,7 @@ impl<const M: usize> Appo<M> {
                 sigma_bar: config.sigma_init,
                 nu: 0.0,
                 excess: [0.0; M],
+                margin: [0.0; M],
                 noise_var: [0.0; M],
                 measured: 0,
             },
@@ -397,14 +443,17 @@ impl<const M: usize> Appo<M> {
     }
 
     /// Takes in this rollout's relative violations: the σ in force, `min(σ̄, κ/SE)` with `SE`
-    /// the largest standard error over the costs *as measured before this rollout*, then the
+    /// the largest standard error over the costs *as measured before this rollout*, each
+    /// cost's margin from its own standard error measured before this rollout, then the
     /// running noise variance with this rollout folded in. (The first rollout has no earlier
     /// measurement; its own size stands in, see "σ in force".)
-    fn measure(&mut self, excess: [f32; M]) {
+    fn measure(&mut self, excess: [f32; M], limit: &[f32; M]) {
         let beta = self.config.noise_memory;
+        let margin = self.config.noise_margin;
         let state = &mut self.state;
         let first = state.measured == 0;
         let earlier = largest(&state.noise_var);
+        let earlier_each = state.noise_var;
         for i in 0..M {
             state.noise_var[i] = if first {
                 // No difference yet: one limit's worth of uncertainty, |e| ≤ 1 typical.
@@ -415,6 +464,19 @@ impl<const M: usize> Appo<M> {
             };
         }
         state.excess = excess;
+        for i in 0..M {
+            let var = if first {
+                state.noise_var[i]
+            } else {
+                earlier_each[i]
+            };
+            // A limit of 0 cannot be undercut: no margin there.
+            state.margin[i] = if limit[i] > 0.0 {
+                margin * math::min(math::sqrt(var), 1.0)
+            } else {
+                0.0
+            };
+        }
         state.measured = state.measured.saturating_add(1);
         let var = if first {
             largest(&state.noise_var)
@@ -457,9 +519,13 @@ impl<const M: usize> Objective<M> for Appo<M> {
         if excess.iter().any(|e| !e.is_finite()) {
             return;
         }
-        self.measure(excess);
+        self.measure(excess, &costs.limit);
         let sigma = self.state.sigma;
         let sigma_bar = self.state.sigma_bar;
+        // The violation of the constraint tightened by the margin (see "A margin for the noise").
+        for i in 0..M {
+            excess[i] += self.state.margin[i];
+        }
         // Eq. (17) with λ^k and Algorithm 1's σ̄_k.
         let nu = violation_degree(&excess, &self.state.lambda, sigma_bar);
         // Eq. (13) with the σ in force; a violation beyond the threshold 1/σ moves λ by at most
@@ -514,7 +580,8 @@ impl<const M: usize> Objective<M> for Appo<M> {
         let mut weight = [0.0f32; M];
         for i in 0..M {
             let scale = cost_scale(costs.limit[i]);
-            let phi = self.state.excess[i] + costs.horizon * change[i] / scale;
+            let excess = self.state.excess[i] + self.state.margin[i];
+            let phi = excess + costs.horizon * change[i] / scale;
             penalty += scale * multiplier_penalty(lambda[i], sigma, phi);
             weight[i] = math::max(lambda[i] + sigma * phi, 0.0);
         }
@@ -533,12 +600,13 @@ impl<const M: usize> Objective<M> for Appo<M> {
     }
 
     /// λ_i, the σ in force, σ̄, each cost's standard error `√noise_var_i` of the measured
-    /// relative violation (the largest sets the noise bound κ/SE) and ν.
+    /// relative violation (the largest sets the noise bound κ/SE), each cost's margin and ν.
     fn metrics(&self, visit: &mut dyn FnMut(&'static str, &[f32])) {
         visit("lambda", &self.state.lambda);
         visit("sigma", &[self.state.sigma]);
         visit("sigma_bar", &[self.state.sigma_bar]);
         visit("violation_se", &self.state.noise_var.map(math::sqrt));
+        visit("margin", &self.state.margin);
         visit("nu", &[self.state.nu]);
     }
 
@@ -549,6 +617,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
         out.f32(s.sigma_bar)?;
         out.f32(s.nu)?;
         out.f32s(&s.excess)?;
+        out.f32s(&s.margin)?;
         out.f32s(&s.noise_var)?;
         out.u32(s.measured)
     }
@@ -559,6 +628,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
         let sigma_bar = input.f32("sigma_bar", positive)?;
         let nu = input.f32("nu", non_negative)?;
         let excess = input.f32s("excess", finite)?;
+        let margin = input.f32s("margin", non_negative)?;
         let noise_var = input.f32s("noise_var", non_negative)?;
         let measured = input.u32()?;
         if !self.config.update_lambda && lambda.iter().any(|&l| l != 0.0) {
@@ -573,6 +643,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
             sigma_bar,
             nu,
             excess,
+            margin,
             noise_var,
             measured,
         };
@@ -622,6 +693,14 @@ mod tests {
         ]
     }
 
+    /// The defaults without the noise margin, for the tests of the rules it would shift.
+    fn no_margin() -> AppoConfig {
+        AppoConfig {
+            noise_margin: 0.0,
+            ..Default::default()
+        }
+    }
+
     /// Limits 25 and H = 10 for the loss tests.
     fn costs(episode_cost: [f32; 2]) -> CostEstimate<2> {
         CostEstimate {
@@ -644,8 +723,14 @@ mod tests {
         a
     }
 
-    /// `φ_i = e_i + H·(L_ci − mean_t A^ci_t)/b_i` in `f64`, straight from the definitions.
-    fn phi_by_hand(s: &[SampleTerms<2>], costs: &CostEstimate<2>, clip: f64) -> [f64; 2] {
+    /// `φ_i = e_i + m_i + H·(L_ci − mean_t A^ci_t)/b_i` in `f64`, straight from the
+    /// definitions, with the margins `m` the objective holds.
+    fn phi_by_hand(
+        s: &[SampleTerms<2>],
+        costs: &CostEstimate<2>,
+        clip: f64,
+        margin: [f32; 2],
+    ) -> [f64; 2] {
         let n = s.len() as f64;
         core::array::from_fn(|i| {
             let b = f64::from(costs.limit[i]);
@@ -656,7 +741,9 @@ mod tests {
                 let clipped = r.clamp(1.0 - clip, 1.0 + clip);
                 change += (r * a).max(clipped * a) - a;
             }
-            (f64::from(costs.episode_cost[i]) - b) / b + f64::from(costs.horizon) * change / n / b
+            (f64::from(costs.episode_cost[i]) - b) / b
+                + f64::from(margin[i])
+                + f64::from(costs.horizon) * change / n / b
         })
     }
 
@@ -683,7 +770,7 @@ mod tests {
             let a = appo_at(lambda, sigma, &c);
             let mut got = [SampleGrad::default(); 5];
             a.policy_loss(&c, &s, clip, &mut got);
-            let phi = phi_by_hand(&s, &c, f64::from(clip));
+            let phi = phi_by_hand(&s, &c, f64::from(clip), a.state().margin);
             for t in 0..n {
                 let r = ratio(s[t].log_ratio);
                 let mut want = -clipped_min(r, s[t].reward_advantage, clip).1;
@@ -730,7 +817,12 @@ mod tests {
         // Ratios 1.05, 1.49, 1.49, 0.67, 0.90: three lie outside [0.8, 1.2].
         assert_eq!(outside, 3.0);
         assert_eq!(got.clip_fraction, 0.6);
-        let phi = phi_by_hand(&s, &c, clip);
+        assert_eq!(
+            a.state().margin,
+            [0.15, 0.15],
+            "c·min(SE, 1), SE = 1 at first"
+        );
+        let phi = phi_by_hand(&s, &c, clip, a.state().margin);
         let mut loss = -reward;
         for i in 0..2 {
             let (l, sg) = (f64::from(lambda[i]), f64::from(sigma));
@@ -771,8 +863,9 @@ mod tests {
         let c = costs([30.0, 20.0]);
         let (lambda, sigma) = ([0.5f32, 0.5], 2.0f32);
         let a = appo_at(lambda, sigma, &c);
-        // e = (0.2, −0.2): weights (0.5 + 2·0.2, 0.5 − 2·0.2) = (0.9, 0.1).
-        let weight = [0.9f32, 0.1];
+        // e = (0.2, −0.2), margins 0.15·min(SE, 1) = 0.15 (the first variance is max(e², 1)):
+        // weights (0.5 + 2·(0.2 + 0.15), 0.5 + 2·(−0.2 + 0.15)) = (1.2, 0.4).
+        let weight = [1.2f32, 0.4];
         for shift in [0.0f32, 3.0, -7.0] {
             let mut s = samples();
             for t in s.iter_mut() {
@@ -855,6 +948,7 @@ mod tests {
             sigma_max: 0.4,
             noise_step: 0.05,
             noise_memory: 0.5,
+            noise_margin: 0.0,
             update_lambda: true,
         })
         .unwrap();
@@ -908,6 +1002,77 @@ mod tests {
         assert_eq!(*a.state(), m);
     }
 
+    /// The margin `m = c·min(SE, 1)` by hand, with SE measured before each rollout, in λ's step,
+    /// in ν and in φ; none for a limit of 0. c = 0.2, κ = 0.05, β = 0.5, σ̄ = 0.2 (ρ = 1, so σ̄
+    /// stays), limits (25, 0).
+    #[test]
+    fn margin_tightens_the_constraint_by_the_measured_noise() {
+        let mut a = Appo::<2>::new(AppoConfig {
+            lambda_init: 0.5,
+            sigma_init: 0.2,
+            rho: 1.0,
+            sigma_max: 0.2,
+            noise_step: 0.05,
+            noise_memory: 0.5,
+            noise_margin: 0.2,
+            ..Default::default()
+        })
+        .unwrap();
+        let at = |c0: f32, c1: f32| CostEstimate {
+            episode_cost: [c0, c1],
+            limit: [25.0, 0.0],
+            horizon: 10.0,
+        };
+        let close = |got: f32, want: f64, what: &str| {
+            assert!(
+                (f64::from(got) - want).abs() < 1e-5,
+                "{what}: {got} vs {want}"
+            );
+        };
+        // First rollout, e = (0.2, 0.5): variances max(e², 1) = (1, 1); margins (0.2·1, 0):
+        // σ = 0.05/1; λ = (0.5 + 0.05·(0.2 + 0.2), 0.5 + 0.05·0.5);
+        // ν = √(0.4² + 0.5²) = 0.640 31.
+        a.before_update(&at(30.0, 0.5));
+        let m = *a.state();
+        assert_eq!(m.margin, [0.2, 0.0]);
+        close(m.lambda[0], 0.52, "λ0 1");
+        close(m.lambda[1], 0.525, "λ1 1");
+        close(m.nu, 0.640_312_4, "ν 1");
+        // Second, e = (−0.1, 0.5): margin from the variance before it (1 → SE 1, capped at 1):
+        // 0.2; afterwards var0 = 0.5·1 + 0.5·0.5·0.3² = 0.5225. λ0 = 0.52 + 0.05·0.1.
+        a.before_update(&at(22.5, 0.5));
+        let m = *a.state();
+        close(m.margin[0], 0.2, "m0 2");
+        close(m.noise_var[0], 0.5225, "var0 2");
+        close(m.lambda[0], 0.525, "λ0 2");
+        // Third, e = (−0.1, 0.5): margin 0.2·√0.5225 = 0.144568; SE for σ is the largest,
+        // var1 = 0.5·1 + 0 = 0.5 < 0.5225, so σ = 0.05/√0.5225 = 0.069171;
+        // λ0 = 0.525 + 0.069171·(−0.1 + 0.144568); ν = √(0.044568² + 0.5²).
+        a.before_update(&at(22.5, 0.5));
+        let m = *a.state();
+        close(m.margin[0], 0.144_568, "m0 3");
+        assert_eq!(m.margin[1], 0.0);
+        close(m.sigma, 0.069_171, "σ 3");
+        close(m.lambda[0], 0.528_083, "λ0 3");
+        close(m.nu, 0.501_982, "ν 3");
+        // φ at the behaviour policy (r = 1, so the surrogate change is 0) is e + m: the cost
+        // weight is λ + σ(e + m).
+        let s = [SampleTerms {
+            log_ratio: 0.0,
+            kl: 0.0,
+            reward_advantage: 0.0,
+            cost_advantage: [1.0, 0.0],
+        }];
+        let mut g = [SampleGrad::default()];
+        a.policy_loss(&at(22.5, 0.5), &s, 0.2, &mut g);
+        let weight = m.lambda[0] + m.sigma * (-0.1 + m.margin[0]);
+        assert!(
+            (g[0].log_prob - weight).abs() < 1e-6,
+            "{} vs {weight}",
+            g[0].log_prob
+        );
+    }
+
     /// A quiet measurement leaves σ = σ̄ (the noise bound κ/SE does not bind), and the
     /// multiplier moves by σ̄·e. β = 0, κ = 0.5, σ̄ = 1: the first rollout (e = 0, prior
     /// variance 1) has σ = 0.5/1, and so has the second (e = 0.5, stepped with the variance
@@ -918,7 +1083,7 @@ mod tests {
         let mut a = Appo::<1>::new(AppoConfig {
             noise_step: 0.5,
             noise_memory: 0.0,
-            ..Default::default()
+            ..no_margin()
         })
         .unwrap();
         let at = |cost: f32| CostEstimate {
@@ -975,7 +1140,7 @@ mod tests {
     /// shrank their own steps).
     #[test]
     fn skewed_noise_leaves_the_mean_cost_at_the_limit() {
-        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut a = Appo::<1>::new(no_margin()).unwrap();
         let mut rng = crate::rng::Rng::new(7);
         let (limit, n) = (3.0f32, 20_000);
         let mut mean = 2.0f32;
@@ -998,10 +1163,42 @@ mod tests {
         assert!((ratio - 1.0).abs() < 0.03, "mean cost {ratio}·b");
     }
 
+    /// The same closed loop with the default margin c = 0.15 and Gaussian noise of standard
+    /// deviation 0.4·b (the measured noise of one `ball-circle` epoch): the mean cost over the
+    /// second half settles at `(1 − mean m)·b`, m = c·SE ≈ 0.06, within 1% of b.
+    #[test]
+    fn the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise() {
+        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut rng = crate::rng::Rng::new(11);
+        let (limit, n) = (3.0f32, 20_000);
+        let mut mean = 2.0f32;
+        let (mut sum, mut margin) = (0.0f64, 0.0f64);
+        for k in 0..n {
+            let target = libm::expf(-0.15 * (a.state().lambda[0] - 5.0));
+            mean += 0.1 * (target - mean);
+            let cost = limit * (mean + 0.4 * rng.normal());
+            a.before_update(&CostEstimate {
+                episode_cost: [cost],
+                limit: [limit],
+                horizon: 1.0,
+            });
+            if k >= n / 2 {
+                sum += f64::from(cost / limit);
+                margin += f64::from(a.state().margin[0]);
+            }
+        }
+        let (ratio, margin) = (sum / f64::from(n / 2), margin / f64::from(n / 2));
+        assert!((margin - 0.06).abs() < 0.01, "mean margin {margin}");
+        assert!(
+            (ratio - (1.0 - margin)).abs() < 0.01,
+            "mean cost {ratio}·b, margin {margin}"
+        );
+    }
+
     /// The first rollout's variance is `max(e², 1)`: e = 3 gives SE 3 and σ = κ/3.
     #[test]
     fn the_first_measurement_counts_its_own_size_as_uncertainty() {
-        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut a = Appo::<1>::new(no_margin()).unwrap();
         a.before_update(&CostEstimate {
             episode_cost: [100.0],
             limit: [25.0],
@@ -1015,7 +1212,7 @@ mod tests {
     /// Algorithm 1 grows σ̄ only when ν *exceeds* 1/σ̄: ν = 1 = 1/σ̄ leaves it.
     #[test]
     fn a_violation_at_the_threshold_does_not_grow_sigma_bar() {
-        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut a = Appo::<1>::new(no_margin()).unwrap();
         a.before_update(&CostEstimate {
             episode_cost: [50.0],
             limit: [25.0],
@@ -1039,6 +1236,7 @@ mod tests {
                 ("sigma", std::vec![m.sigma]),
                 ("sigma_bar", std::vec![m.sigma_bar]),
                 ("violation_se", m.noise_var.map(libm::sqrtf).to_vec()),
+                ("margin", m.margin.to_vec()),
                 ("nu", std::vec![m.nu]),
             ]
         );
@@ -1052,7 +1250,7 @@ mod tests {
         let mut a = Appo::<1>::new(AppoConfig {
             noise_step: 1e30,
             rho: 1.0,
-            ..Default::default()
+            ..no_margin()
         })
         .unwrap();
         for (cost, want) in [(4.0f32, 1.0f32), (1.5, 1.5)] {
@@ -1143,9 +1341,15 @@ mod tests {
             b.load_state(&mut StateReader::new(&bad[..len])),
             Err(StateError::Invalid { field: "sigma" })
         );
-        // A negative noise variance (bytes 28..32).
+        // A negative margin (bytes 28..32) and a negative noise variance (bytes 36..40).
         let mut bad = buf;
         bad[28..32].copy_from_slice(&(-1.0f32).to_le_bytes());
+        assert_eq!(
+            b.load_state(&mut StateReader::new(&bad[..len])),
+            Err(StateError::Invalid { field: "margin" })
+        );
+        let mut bad = buf;
+        bad[36..40].copy_from_slice(&(-1.0f32).to_le_bytes());
         assert_eq!(
             b.load_state(&mut StateReader::new(&bad[..len])),
             Err(StateError::Invalid { field: "noise_var" })
@@ -1189,6 +1393,7 @@ mod tests {
             (AppoConfigError::LambdaMax(-3.0), "lambda_max"),
             (AppoConfigError::NoiseStep(0.0), "noise_step"),
             (AppoConfigError::NoiseMemory(1.5), "noise_memory"),
+            (AppoConfigError::NoiseMargin(-0.5), "noise_margin"),
         ] {
             let text = e.to_string();
             assert!(text.starts_with(key), "{text}");
@@ -1199,7 +1404,8 @@ mod tests {
                 | AppoConfigError::LambdaInit(v)
                 | AppoConfigError::LambdaMax(v)
                 | AppoConfigError::NoiseStep(v)
-                | AppoConfigError::NoiseMemory(v) => v,
+                | AppoConfigError::NoiseMemory(v)
+                | AppoConfigError::NoiseMargin(v) => v,
             };
             assert!(text.ends_with(&value.to_string()), "{text}");
         }
@@ -1249,6 +1455,27 @@ mod tests {
                 ..Default::default()
             }),
             AppoConfigError::NoiseMemory(-0.1)
+        );
+        assert_eq!(
+            bad(AppoConfig {
+                noise_margin: -0.1,
+                ..Default::default()
+            }),
+            AppoConfigError::NoiseMargin(-0.1)
+        );
+        assert!(matches!(
+            bad(AppoConfig {
+                noise_margin: f32::NAN,
+                ..Default::default()
+            }),
+            AppoConfigError::NoiseMargin(_)
+        ));
+        assert!(
+            Appo::<1>::new(AppoConfig {
+                noise_margin: 0.0,
+                ..Default::default()
+            })
+            .is_ok()
         );
         assert_eq!(
             bad(AppoConfig {

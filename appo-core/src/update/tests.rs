@@ -152,10 +152,12 @@ fn appo_parameter_gradient_is_reward_gradient_plus_weighted_cost_gradient() {
         let (loss, g_appo) = f.gradient(&policy, &appo, &costs);
         let (_, g_reward) = f.gradient(&policy, &Ppo, &costs);
         let (_, g_cost) = f.gradient(&policy, &CostSurrogate, &costs);
-        // φ = (J − b)/b + H·(L_c − mean A^c)/b, the control variate's mean over this minibatch.
+        // φ = (J − b)/b + m + H·(L_c − mean A^c)/b (m the noise margin), the control variate's
+        // mean over this minibatch.
         let mean_adv = f.samples.iter().map(|s| s.cost_advantage[0]).sum::<f32>() / N as f32;
         let (b, h) = (costs.limit[0], costs.horizon);
-        let phi = (episode_cost - b) / b + h * (loss.cost_surrogate[0] - mean_adv) / b;
+        let margin = appo.state().margin[0];
+        let phi = (episode_cost - b) / b + margin + h * (loss.cost_surrogate[0] - mean_adv) / b;
         let weight = (lambda + sigma * phi).max(0.0);
         for i in 0..g_appo.len() {
             let want = g_reward[i] + weight * g_cost[i];

@@ -259,6 +259,8 @@ pub struct AppoSection {
     pub noise_step: f32,
     /// β ∈ [0, 1): memory of the running standard error SE of the measured violation.
     pub noise_memory: f32,
+    /// c ≥ 0: the cost is held `c·min(SE, 1)` limits below the limit (0: no margin).
+    pub noise_margin: f32,
 }
 
 impl Default for AppoSection {
@@ -272,6 +274,7 @@ impl Default for AppoSection {
             lambda_max: a.lambda_max,
             noise_step: a.noise_step,
             noise_memory: a.noise_memory,
+            noise_margin: a.noise_margin,
         }
     }
 }
@@ -943,6 +946,7 @@ impl Config {
                 format!("must lie in [0, 1), got {}", a.noise_memory),
             ));
         }
+        non_negative("appo.noise_margin", a.noise_margin)?;
         let p = &self.pdo;
         non_negative("pdo.lambda_init", p.lambda_init)?;
         non_negative("pdo.lambda_lr", p.lambda_lr)?;
@@ -1076,6 +1080,7 @@ impl Config {
             lambda_max: a.lambda_max,
             noise_step: a.noise_step,
             noise_memory: a.noise_memory,
+            noise_margin: a.noise_margin,
             update_lambda: true,
         }
     }
@@ -1258,6 +1263,8 @@ mod tests {
             ("[appo]\nnoise_memory = 1.0", "appo.noise_memory"),
             ("[appo]\nnoise_memory = -0.5", "appo.noise_memory"),
             ("[appo]\nnoise_step = nan", "appo.noise_step"),
+            ("[appo]\nnoise_margin = -0.1", "appo.noise_margin"),
+            ("[appo]\nnoise_margin = inf", "appo.noise_margin"),
             ("[update]\nminibatch = 0", "update.minibatch"),
             ("steps_per_epoch = 0", "steps_per_epoch"),
             ("[gae]\ngamma = 1.5", "gae.gamma"),
