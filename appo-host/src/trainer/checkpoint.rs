@@ -1,11 +1,11 @@
 //! The training checkpoint: everything the next epoch depends on, in one checksummed file.
 //!
-//! Layout (version 2, little-endian):
+//! Layout (version 3, little-endian):
 //!
 //! | field | encoding |
 //! |---|---|
 //! | magic | 8 bytes `APPOCKPT` |
-//! | version | `u32` (2) |
+//! | version | `u32` (3) |
 //! | observation size, action size, hidden width, costs `m` | 4 × `u32` |
 //! | resolved config | `u32` length + UTF-8 TOML |
 //! | epochs done, environment steps done | `u32`, `u64` |
@@ -17,7 +17,8 @@
 //! | CRC-32 | `u32` over every byte before it |
 //!
 //! Version 1 (before objectives owned their state: λ, σ, ν, two moments and a step count in
-//! fixed fields, one cost) is refused with an error that names it.
+//! fixed fields, one cost) and version 2 (APPO's state before its noise margin) are refused with
+//! an error that names them and the commit that reads them.
 //!
 //! Epochs never carry environment state across their boundary (every slot's episodes start
 //! from `reset`), so this is the whole state of a run between two epochs. Files are written
@@ -40,7 +41,7 @@ use super::config::Config;
 /// First bytes of every checkpoint.
 pub const MAGIC: [u8; 8] = *b"APPOCKPT";
 /// Format version written and read.
-pub const VERSION: u32 = 2;
+pub const VERSION: u32 = 3;
 /// Largest objective state written (bytes); far above any objective's (CPPO-PID with a delay
 /// line of 10 per cost and 8 costs needs < 1 KiB).
 const MAX_OBJECTIVE_STATE: usize = 64 << 10;
@@ -164,6 +165,12 @@ impl fmt::Display for CheckpointError {
                 "checkpoint version 1 (appo before objectives owned their state) is not \
                  supported: this build reads version {VERSION}; resume it with appo at commit \
                  3998d21 or start the run afresh"
+            ),
+            Self::UnsupportedVersion(2) => write!(
+                f,
+                "checkpoint version 2 (appo before APPO's noise margin) is not supported: this \
+                 build reads version {VERSION}; resume it with appo at commit 8878a10 or start \
+                 the run afresh"
             ),
             Self::UnsupportedVersion(v) => {
                 write!(
@@ -570,6 +577,21 @@ mod tests {
             decode::<4, 2, 1>(&bytes, other),
             Err(CheckpointError::Sizes { .. })
         ));
+        // Earlier formats are refused by name, with a valid checksum.
+        for (old, commit) in [(1u32, "3998d21"), (2, "8878a10")] {
+            let mut older = bytes.clone();
+            older[8..12].copy_from_slice(&old.to_le_bytes());
+            let body = older.len() - 4;
+            let crc = crc32(&older[..body]);
+            older[body..].copy_from_slice(&crc.to_le_bytes());
+            let err = decode::<3, 2, 1>(&older, fresh()).unwrap_err();
+            assert_eq!(err, CheckpointError::UnsupportedVersion(old));
+            let text = err.to_string();
+            assert!(
+                text.contains(&format!("version {old}")) && text.contains(commit),
+                "{text}"
+            );
+        }
     }
 
     type Edit = fn(&mut TrainState<3, 2, 1>);
