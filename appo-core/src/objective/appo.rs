@@ -14,8 +14,8 @@
 //! L(θ,λ,σ)  = −L_R(θ) + Σ_i (s_i/H) · P(λ_i, φ_i(θ))                                (16)
 //! ```
 //!
-//! (`m_i ≥ 0` is a margin for the measurement's noise, "A margin for the noise" below; with
-//! `m = 0` this is the paper's φ.) Its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
+//! (`m_i ≥ 0` is an optional margin for the measurement's noise, 0 by default and then the
+//! paper's φ; "A margin for the noise" below.) Its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
 //! surrogate is weighted by `(λ_i + σ φ_i)₊`, the multiplier the next update would give. λ is
 //! thus a weight on the centred per-step cost advantages next to the standardised reward
 //! advantages, the same kind of number as PDO's multiplier (measured at the limit: 2.5–6 on
@@ -68,7 +68,7 @@
 //! steps. With `e_i` this rollout's relative violation, λ^k and σ̄_k those in force:
 //!
 //! ```text
-//! m_i = c·min( SE_{i,k−1}, 1 )                             (the margin, see below)
+//! m_i = c·min( SE_{i,k−1}, 1 )                             (the margin, 0 by default)
 //! ν   = √ Σ_i max{ e_i + m_i, −λ_i/σ̄ }²                                             (17)
 //! σ   = min( σ̄, κ/SE_{k−1} )                               (the σ in force, see below)
 //! λ_i ← min( max{ λ_i + σ·min(e_i + m_i, 1/σ), 0 }, λ_max )                           (13)
@@ -120,32 +120,35 @@
 //! tracking error from 0.552 to 0.529·b: in the predicted direction, within those runs' noise;
 //! `ant-run` (2 M steps), where the bound no longer binds once λ moves, is unchanged.
 //!
-//! # A margin for the noise
+//! # A margin for the noise (off by default)
 //! The rules above are an integrator: λ stops moving where the mean measured violation is 0, so
 //! the cost settles at the limit *in expectation*, and any window of it is above the limit about
-//! half of the time. How far is set by the noise of the measurement itself, not by the
-//! controller: over the last tenth of the 10⁷-step runs of `results/2026-12-22-appo-damping/`
-//! (33 epochs of 30 000 steps, 3 seeds), the epoch-to-epoch standard deviation of `J_c/b` is
-//! 0.57–0.65 on `ball-circle` and 0.26–0.50 on `point-goal`, so even 99 independent epochs leave
-//! the three seeds' mean of the final cost with a standard error of 0.06 and 0.03–0.05·b. A
-//! controller centred exactly on the limit then ends above 1.02·b in about a third of such
-//! measurements however well it controls; the seeds' final costs (0.79–1.33·b at `ball-circle`
-//! 2.1) show it. We tighten the constraint by the measured noise: the rules and φ use
-//! `e_i + m_i`, `m_i = c·min(SE_i, 1)`, so the cost settles `c` standard errors of one epoch
-//! below the limit (equivalently: the mean of `1/c²` epochs sits one of *its* standard errors
-//! below). `SE_i` is the same running estimate as in the noise bound, each cost's own, measured
-//! before this rollout (so a large excess does not move its own margin); it is capped at one
-//! limit so that the early epochs, whose violations change by tens of limits, cannot ask for a
-//! negative cost, and a limit of 0 (a cost that cannot be undercut) has no margin. Where the
-//! noise bound binds (σ = κ/SE) the margin adds a constant `c·κ` to each step of λ; where the
-//! measurement is quiet the margin vanishes with it: `ant-run`'s SE of ~0.02 gives 0.3% of the
-//! limit. c = 0.15 was chosen on `ball-circle` and `point-goal` at their default limits and
-//! 0.7×, 1.4× (seeds 0–2): with their SE of 0.2–0.55 it puts the centre at 0.92–0.97·b, inside
-//! [0.85, 1.02]·b with the seeds' scatter to spare on either side; `m = 0` (`noise_margin = 0`)
-//! is the paper's rule. This is a departure from the text (a tightened constraint, as in the
-//! chance-constrained view of `J_c ≤ b`), and the only one that moves where the cost settles.
-//! The closed-loop test `the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise`
-//! checks that it settles at `(1 − m)·b`.
+//! half of the time. How far is set by the noise of the measurement itself: over the last tenth
+//! of the 10⁷-step runs of `results/2026-12-22-appo-damping/` (33 epochs of 30 000 steps, 3
+//! seeds), the epoch-to-epoch standard deviation of `J_c/b` is 0.57–0.65 on `ball-circle` and
+//! 0.26–0.50 on `point-goal`, so even 99 independent epochs leave the three seeds' mean of the
+//! final cost with a standard error of 0.06 and 0.03–0.05·b, and a controller centred on the
+//! limit ends above 1.02·b in about a third of such measurements. `noise_margin` = c > 0
+//! tightens the constraint by the measured noise: the rules and φ use `e_i + m_i`,
+//! `m_i = c·min(SE_i, 1)`, so the cost settles `c` standard errors of one epoch below the limit.
+//! `SE_i` is the running estimate of the noise bound, each cost's own, measured before this
+//! rollout (so a large excess does not move its own margin); it is capped at one limit so that
+//! the early epochs, whose violations change by tens of limits, cannot ask for a negative cost;
+//! a limit of 0 (a cost that cannot be undercut) gets no margin. Where the noise bound binds
+//! (σ = κ/SE) the margin adds a constant `c·κ` to each step of λ; where the measurement is quiet
+//! it vanishes with it (`ant-run`'s SE of ~0.02 gives 0.3% of the limit at c = 0.15). The
+//! closed-loop test `the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise` checks
+//! that it settles at `(1 − m)·b`.
+//!
+//! Measured at c = 0.15 (`results/2026-12-22-appo-margin/`, 10⁷ steps, seeds 0–2, `ball-circle`
+//! and `point-goal` at their default limits and 0.7×, 1.4×; margins 0.04–0.08 over the second
+//! halves): the second-half mean cost moved as designed, 0.977 → 0.939·b over the 18 runs, but
+//! the final tenth did not (median 1.008 → 0.997·b; 8 of 18 seeds above 1.02·b with and without
+//! it): it is decided by excursions of a few tens of epochs at 2–5× the limit, which a margin of
+//! 7% does not prevent. Cells in [0.85, 1.02]·b: 3 of 6 with and without; mean |J_c − b| below
+//! PDO's at 4 of 6 with and without; `point-goal`'s final return fell from 10.4 to 8.2 (mean of 9
+//! runs). No gain on the issue's measure, a loss of return, and a departure from the paper's
+//! rule: the default stays c = 0.
 //!
 //! # The measurement: an epoch of 30 000 steps
 //! The rules above run once per epoch on that epoch's `J_ci(π_k)`, so the epoch is the window of
@@ -184,11 +187,10 @@
 //!
 //! # Defaults
 //! σ̄_0 = 1 (the threshold is a violation of 100% of the limit), ρ = 1.1, σ_max = 10, κ = 0.1,
-//! β = 0.8, c = 0.15, λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0 runs of
-//! `ant-run` (σ = 1 above), `ball-circle` and `point-goal` at their default limits (c from seeds
-//! 0–2 at three limits each, above), and checked on the analytic bandit at limits 0.5, 1 and 2
-//! (final cost within 2% of each with the margin in force, `cmdp::learning`: the bandit's
-//! measurement is quiet, so its margin is small).
+//! β = 0.8, c = 0 (no margin), λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0
+//! runs of `ant-run` (σ = 1 above), `ball-circle` and `point-goal` at their default limits (c
+//! from seeds 0–2 at three limits each, above), and checked on the analytic bandit at limits
+//! 0.5, 1 and 2 (final cost within 2% of each, `cmdp::learning`).
 //!
 //! # Robustness (the paper's Appendix C)
 //! Measured on this rule before the margin, i.e. with c = 0 (`results/2026-12-22-appo-robustness/`,
@@ -250,15 +252,15 @@ pub struct AppoConfig {
     /// β ∈ [0, 1): the memory of the running estimate of that standard error, per epoch.
     pub noise_memory: f32,
     /// c ≥ 0: the rules hold the cost `c·min(SE_i, 1)` limits below the limit, `SE_i` the
-    /// standard error of one measured relative violation (0 turns the margin off; see
-    /// "A margin for the noise").
+    /// standard error of one measured relative violation. 0 (the default) is the paper's rule,
+    /// no margin; see "A margin for the noise" for what 0.15 did.
     pub noise_margin: f32,
     /// Update λ by eq. (13); `false` is the exterior-point ablation (λ stays 0).
     pub update_lambda: bool,
 }
 
 impl Default for AppoConfig {
-    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8, c = 0.15; see the module doc for the
+    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8, c = 0; see the module doc for the
     /// measurements behind each.
     fn default() -> Self {
         Self {
@@ -269,7 +271,7 @@ impl Default for AppoConfig {
             sigma_max: 10.0,
             noise_step: 0.1,
             noise_memory: 0.8,
-            noise_margin: 0.15,
+            noise_margin: 0.0,
             update_lambda: true,
         }
     }
@@ -693,14 +695,6 @@ mod tests {
         ]
     }
 
-    /// The defaults without the noise margin, for the tests of the rules it would shift.
-    fn no_margin() -> AppoConfig {
-        AppoConfig {
-            noise_margin: 0.0,
-            ..Default::default()
-        }
-    }
-
     /// Limits 25 and H = 10 for the loss tests.
     fn costs(episode_cost: [f32; 2]) -> CostEstimate<2> {
         CostEstimate {
@@ -710,11 +704,13 @@ mod tests {
         }
     }
 
-    /// APPO with λ and σ in force, having measured `costs`.
+    /// APPO with λ and σ in force, having measured `costs`, with a noise margin c = 0.15 so
+    /// that the loss tests check it in φ.
     fn appo_at(lambda: [f32; 2], sigma: f32, costs: &CostEstimate<2>) -> Appo<2> {
         let mut a = Appo::new(AppoConfig {
             sigma_init: sigma,
             sigma_max: sigma.max(1.0),
+            noise_margin: 0.15,
             ..Default::default()
         })
         .unwrap();
@@ -1083,7 +1079,7 @@ mod tests {
         let mut a = Appo::<1>::new(AppoConfig {
             noise_step: 0.5,
             noise_memory: 0.0,
-            ..no_margin()
+            ..Default::default()
         })
         .unwrap();
         let at = |cost: f32| CostEstimate {
@@ -1140,7 +1136,7 @@ mod tests {
     /// shrank their own steps).
     #[test]
     fn skewed_noise_leaves_the_mean_cost_at_the_limit() {
-        let mut a = Appo::<1>::new(no_margin()).unwrap();
+        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
         let mut rng = crate::rng::Rng::new(7);
         let (limit, n) = (3.0f32, 20_000);
         let mut mean = 2.0f32;
@@ -1163,12 +1159,16 @@ mod tests {
         assert!((ratio - 1.0).abs() < 0.03, "mean cost {ratio}·b");
     }
 
-    /// The same closed loop with the default margin c = 0.15 and Gaussian noise of standard
+    /// The same closed loop with a margin c = 0.15 and Gaussian noise of standard
     /// deviation 0.4·b (the measured noise of one `ball-circle` epoch): the mean cost over the
     /// second half settles at `(1 − mean m)·b`, m = c·SE ≈ 0.06, within 1% of b.
     #[test]
     fn the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise() {
-        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut a = Appo::<1>::new(AppoConfig {
+            noise_margin: 0.15,
+            ..Default::default()
+        })
+        .unwrap();
         let mut rng = crate::rng::Rng::new(11);
         let (limit, n) = (3.0f32, 20_000);
         let mut mean = 2.0f32;
@@ -1198,7 +1198,7 @@ mod tests {
     /// The first rollout's variance is `max(e², 1)`: e = 3 gives SE 3 and σ = κ/3.
     #[test]
     fn the_first_measurement_counts_its_own_size_as_uncertainty() {
-        let mut a = Appo::<1>::new(no_margin()).unwrap();
+        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
         a.before_update(&CostEstimate {
             episode_cost: [100.0],
             limit: [25.0],
@@ -1212,7 +1212,7 @@ mod tests {
     /// Algorithm 1 grows σ̄ only when ν *exceeds* 1/σ̄: ν = 1 = 1/σ̄ leaves it.
     #[test]
     fn a_violation_at_the_threshold_does_not_grow_sigma_bar() {
-        let mut a = Appo::<1>::new(no_margin()).unwrap();
+        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
         a.before_update(&CostEstimate {
             episode_cost: [50.0],
             limit: [25.0],
@@ -1250,7 +1250,7 @@ mod tests {
         let mut a = Appo::<1>::new(AppoConfig {
             noise_step: 1e30,
             rho: 1.0,
-            ..no_margin()
+            ..Default::default()
         })
         .unwrap();
         for (cost, want) in [(4.0f32, 1.0f32), (1.5, 1.5)] {
@@ -1472,7 +1472,7 @@ mod tests {
         ));
         assert!(
             Appo::<1>::new(AppoConfig {
-                noise_margin: 0.0,
+                noise_margin: 0.15,
                 ..Default::default()
             })
             .is_ok()

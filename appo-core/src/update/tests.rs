@@ -144,6 +144,7 @@ fn appo_parameter_gradient_is_reward_gradient_plus_weighted_cost_gradient() {
         let mut appo = Appo::<1>::new(AppoConfig {
             sigma_init: sigma,
             sigma_max: 10.0,
+            noise_margin: 0.15,
             ..Default::default()
         })
         .unwrap();
