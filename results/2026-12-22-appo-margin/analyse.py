@@ -25,14 +25,11 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "..")
 
 
-def _module(name, path):
-    spec = importlib.util.spec_from_file_location(name, os.path.join(RESULTS, path))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-robust = _module("robust", os.path.join("2026-12-22-appo-robustness", "analyse.py"))
+# The robustness folder's helpers (its cells(), and the summary() and Fig. 4 figure()).
+_spec = importlib.util.spec_from_file_location(
+    "robust", os.path.join(RESULTS, "2026-12-22-appo-robustness", "analyse.py"))
+robust = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(robust)
 cells, summary, figure = robust.cells, robust.summary, robust.figure
 
 LIMITS = {"ball-circle": [2.1, 3.0, 4.2], "point-goal": [17.5, 25.0, 35.0],

@@ -1128,55 +1128,23 @@ mod tests {
         );
     }
 
-    /// Closed loop, skewed noise: each rollout's cost is the limit times a mean that follows λ
-    /// through a lag (λ* = 5 gives the limit) times an exponential variate (mean 1, the
-    /// right-skewed spread of episode costs made of rare bursts). Over the second half of
-    /// 20 000 updates the mean cost is within 3% of the limit; stepping each violation with a
-    /// σ that had already folded that violation in gave 1.11·b here (the large excesses
-    /// shrank their own steps).
-    #[test]
-    fn skewed_noise_leaves_the_mean_cost_at_the_limit() {
-        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
-        let mut rng = crate::rng::Rng::new(7);
-        let (limit, n) = (3.0f32, 20_000);
-        let mut mean = 2.0f32;
-        let mut sum = 0.0f64;
-        for k in 0..n {
-            let target = libm::expf(-0.15 * (a.state().lambda[0] - 5.0));
-            mean += 0.1 * (target - mean);
-            let burst = -libm::logf(1.0 - rng.uniform());
-            let cost = limit * mean * burst;
-            a.before_update(&CostEstimate {
-                episode_cost: [cost],
-                limit: [limit],
-                horizon: 1.0,
-            });
-            if k >= n / 2 {
-                sum += f64::from(cost / limit);
-            }
-        }
-        let ratio = sum / f64::from(n / 2);
-        assert!((ratio - 1.0).abs() < 0.03, "mean cost {ratio}·b");
-    }
-
-    /// The same closed loop with a margin c = 0.15 and Gaussian noise of standard
-    /// deviation 0.4·b (the measured noise of one `ball-circle` epoch): the mean cost over the
-    /// second half settles at `(1 − mean m)·b`, m = c·SE ≈ 0.06, within 1% of b.
-    #[test]
-    fn the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise() {
-        let mut a = Appo::<1>::new(AppoConfig {
-            noise_margin: 0.15,
-            ..Default::default()
-        })
-        .unwrap();
-        let mut rng = crate::rng::Rng::new(11);
+    /// A closed loop of the multiplier rules: each rollout's cost is the limit (3) times
+    /// `draw(mean, rng)`, where `mean` follows λ through a lag (λ* = 5 gives the limit). Returns
+    /// the mean cost / b and the mean margin over the second half of 20 000 updates.
+    fn closed_loop(
+        config: AppoConfig,
+        seed: u64,
+        draw: impl Fn(f32, &mut crate::rng::Rng) -> f32,
+    ) -> (f64, f64) {
+        let mut a = Appo::<1>::new(config).unwrap();
+        let mut rng = crate::rng::Rng::new(seed);
         let (limit, n) = (3.0f32, 20_000);
         let mut mean = 2.0f32;
         let (mut sum, mut margin) = (0.0f64, 0.0f64);
         for k in 0..n {
             let target = libm::expf(-0.15 * (a.state().lambda[0] - 5.0));
             mean += 0.1 * (target - mean);
-            let cost = limit * (mean + 0.4 * rng.normal());
+            let cost = limit * draw(mean, &mut rng);
             a.before_update(&CostEstimate {
                 episode_cost: [cost],
                 limit: [limit],
@@ -1187,7 +1155,33 @@ mod tests {
                 margin += f64::from(a.state().margin[0]);
             }
         }
-        let (ratio, margin) = (sum / f64::from(n / 2), margin / f64::from(n / 2));
+        (sum / f64::from(n / 2), margin / f64::from(n / 2))
+    }
+
+    /// Closed loop, skewed noise: the mean times an exponential variate (mean 1, the
+    /// right-skewed spread of episode costs made of rare bursts). Over the second half of
+    /// 20 000 updates the mean cost is within 3% of the limit; stepping each violation with a
+    /// σ that had already folded that violation in gave 1.11·b here (the large excesses
+    /// shrank their own steps).
+    #[test]
+    fn skewed_noise_leaves_the_mean_cost_at_the_limit() {
+        let (ratio, margin) = closed_loop(AppoConfig::default(), 7, |mean, rng| {
+            mean * -libm::logf(1.0 - rng.uniform())
+        });
+        assert_eq!(margin, 0.0, "no margin by default");
+        assert!((ratio - 1.0).abs() < 0.03, "mean cost {ratio}·b");
+    }
+
+    /// The same closed loop with a margin c = 0.15 and Gaussian noise of standard
+    /// deviation 0.4·b (the measured noise of one `ball-circle` epoch): the mean cost over the
+    /// second half settles at `(1 − mean m)·b`, m = c·SE ≈ 0.06, within 1% of b.
+    #[test]
+    fn the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise() {
+        let config = AppoConfig {
+            noise_margin: 0.15,
+            ..Default::default()
+        };
+        let (ratio, margin) = closed_loop(config, 11, |mean, rng| mean + 0.4 * rng.normal());
         assert!((margin - 0.06).abs() < 0.01, "mean margin {margin}");
         assert!(
             (ratio - (1.0 - margin)).abs() < 0.01,
@@ -1470,13 +1464,6 @@ mod tests {
             }),
             AppoConfigError::NoiseMargin(_)
         ));
-        assert!(
-            Appo::<1>::new(AppoConfig {
-                noise_margin: 0.15,
-                ..Default::default()
-            })
-            .is_ok()
-        );
         assert_eq!(
             bad(AppoConfig {
                 sigma_max: 0.5,
@@ -1506,7 +1493,7 @@ mod tests {
             }),
             AppoConfigError::NoiseStep(_)
         ));
-        // The boundaries are valid: ρ = 1, σ_max = σ_0, λ_max = λ_0, β = 0.
+        // The boundaries are valid: ρ = 1, σ_max = σ_0, λ_max = λ_0, β = 0, c = 0.
         assert!(
             Appo::<1>::new(AppoConfig {
                 rho: 1.0,
@@ -1514,6 +1501,7 @@ mod tests {
                 lambda_init: 5.0,
                 lambda_max: 5.0,
                 noise_memory: 0.0,
+                noise_margin: 0.0,
                 ..Default::default()
             })
             .is_ok()
