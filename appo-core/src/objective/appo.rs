@@ -454,8 +454,7 @@ impl<const M: usize> Appo<M> {
         let margin = self.config.noise_margin;
         let state = &mut self.state;
         let first = state.measured == 0;
-        let earlier = largest(&state.noise_var);
-        let earlier_each = state.noise_var;
+        let earlier = state.noise_var;
         for i in 0..M {
             state.noise_var[i] = if first {
                 // No difference yet: one limit's worth of uncertainty, |e| ≤ 1 typical.
@@ -466,26 +465,18 @@ impl<const M: usize> Appo<M> {
             };
         }
         state.excess = excess;
+        state.measured = state.measured.saturating_add(1);
+        // The variances the step is sized with: those before this rollout (its own, if first).
+        let basis = if first { state.noise_var } else { earlier };
         for i in 0..M {
-            let var = if first {
-                state.noise_var[i]
-            } else {
-                earlier_each[i]
-            };
             // A limit of 0 cannot be undercut: no margin there.
             state.margin[i] = if limit[i] > 0.0 {
-                margin * math::min(math::sqrt(var), 1.0)
+                margin * math::min(math::sqrt(basis[i]), 1.0)
             } else {
                 0.0
             };
         }
-        state.measured = state.measured.saturating_add(1);
-        let var = if first {
-            largest(&state.noise_var)
-        } else {
-            earlier
-        };
-        let se = math::sqrt(var);
+        let se = math::sqrt(largest(&basis));
         state.sigma = if self.config.noise_step < state.sigma_bar * se {
             self.config.noise_step / se
         } else {
