@@ -43,6 +43,7 @@ fn paper_preset_is_the_authors_code() {
     );
     assert!(c.appo.noise_step >= 1e30, "no noise bound on the code's σ");
     assert_eq!(c.appo.noise_margin, 0.0, "no noise margin in the code");
+    assert_eq!(c.appo.damping, 0.0, "no damping in the code");
     assert_eq!(
         c.update.minibatch, c.steps_per_epoch,
         "full-batch policy steps"

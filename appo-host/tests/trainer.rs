@@ -46,6 +46,35 @@ fn read_eval(dir: &Path) -> EvalReport {
     serde_json::from_str(&fs::read_to_string(dir.join(train::EVAL_FILE)).unwrap()).unwrap()
 }
 
+/// `[appo] damping` reaches the loss: with d = 1 every logged `loss_lambda` is
+/// `λ + clamp(σ̄·ē, −λ, λ)` of its row, and differs from λ somewhere; with the default (0) it
+/// is λ itself (bandit at a tight limit, so that λ moves).
+#[test]
+fn damping_is_logged_as_the_loss_multiplier() {
+    let out = scratch("damping");
+    for damping in [0.0f32, 1.0] {
+        let mut config = bandit_config();
+        config.appo.damping = damping;
+        config.cost_limit = Some(0.25.into()); // tight: λ moves
+        let run = train::train(config, &options(&out, 1)).unwrap();
+        let table = Table::read(&run.run_dir.join("metrics.csv")).unwrap();
+        let column = |name| table.column(name).unwrap();
+        let (lambda, bar) = (column("lambda"), column("sigma_bar"));
+        let (smoothed, used) = (column("smoothed_violation"), column("loss_lambda"));
+        let mut moved = false;
+        for k in 0..lambda.len() {
+            let l = lambda[k];
+            let want = l + (f64::from(damping) * bar[k] * smoothed[k]).clamp(-l, l);
+            assert!(
+                (used[k] - want).abs() <= 1e-5 * (1.0 + want),
+                "row {k}: {used:?}"
+            );
+            moved |= used[k] != l;
+        }
+        assert_eq!(moved, damping > 0.0, "{used:?} vs {lambda:?}");
+    }
+}
+
 #[test]
 fn small_run_writes_every_file_with_sane_contents() {
     let out = scratch("files");

@@ -15,12 +15,14 @@
 //! ```
 //!
 //! (`m_i ≥ 0` is an optional margin for the measurement's noise, 0 by default and then the
-//! paper's φ; "A margin for the noise" below.) Its gradient (eq. 10) is `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost
-//! surrogate is weighted by `(λ_i + σ φ_i)₊`, the multiplier the next update would give. λ is
-//! thus a weight on the centred per-step cost advantages next to the standardised reward
-//! advantages, the same kind of number as PDO's multiplier (measured at the limit: 2.5–6 on
-//! `ball-circle` and `point-goal`, 0.3–0.6 on `ant-run` in its old undiscounted units; see
-//! "Where these measurements come from" below).
+//! paper's φ; "A margin for the noise" below. With the optional damping, off by default, the
+//! loss uses `λ̂_i` for `λ_i`; "Damping the slow loop".) Its gradient (eq. 10) is
+//! `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost surrogate is weighted by
+//! `(λ_i + σ φ_i)₊`, the multiplier the next update would give. λ is thus a weight on the
+//! centred per-step cost advantages next to the standardised reward advantages, the same kind
+//! of number as PDO's multiplier (measured at the limit: 2.5–6 on `ball-circle` and
+//! `point-goal`, 0.3–0.6 on `ant-run` in its old undiscounted units; see "Where these
+//! measurements come from" below).
 //!
 //! # Sign of b̂
 //! The paper prints `b̂ = J_c(π_old) − b`. The constraint it linearises (eq. 4–5) is
@@ -150,6 +152,29 @@
 //! runs). No gain on the issue's measure, a loss of return, and a departure from the paper's
 //! rule: the default stays c = 0.
 //!
+//! # Damping the slow loop (off by default)
+//! λ is an integrator, and the policy answers a change of its cost weight only after tens of
+//! updates: the loop swings slowly (periods of 40–230 epochs in the 10⁷-step runs of
+//! `results/2026-12-22-appo-oscillation/`), and each seed's final tenth (33 epochs, less than a
+//! period) lands wherever its swing then is. The paper's own gradient weight, `(λ + σφ)₊`
+//! (eq. 10), has a proportional part `σφ` beside the integral λ, but in the loss it is evaluated
+//! on the in-sample surrogate, which the policy cancels within an update
+//! (`results/2026-12-21-appo-ploss/`), and with the noise-bounded σ it is small. `damping` = d > 0
+//! evaluates that proportional part on the measurement instead, smoothed over the noise bound's
+//! memory β, with Algorithm 1's σ̄:
+//!
+//! ```text
+//! ē_i ← β ē_i + (1 − β)(e_i + m_i)         (ē_i = e_i + m_i at the first rollout)
+//! λ̂_i = λ_i + clamp( d·σ̄·ē_i, −λ_i, λ_i )
+//! ```
+//!
+//! and the loss (16) and its weight (10) use λ̂ in place of λ; λ's rule (13), ν and σ̄ are
+//! untouched, so the integrator still settles where the mean violation is 0. The clamp keeps λ̂
+//! within `[0, 2λ]`: the term cannot weigh the cost before λ has learnt to (the early violations
+//! of tens of limits would otherwise set the weight), and cannot reverse its sign. On the closed
+//! loop of the tests (a policy that answers with 3% of the gap per update, Gaussian noise of
+//! 0.4·b) d = 1 narrows the spread of 33-update means from 0.082 to 0.057·b at the same mean.
+//!
 //! # The measurement: an epoch of 30 000 steps
 //! The rules above run once per epoch on that epoch's `J_ci(π_k)`, so the epoch is the window of
 //! the estimator, and the noise bound turns its noise directly into slowness: the multiplier's
@@ -255,6 +280,10 @@ pub struct AppoConfig {
     /// standard error of one measured relative violation. 0 (the default) is the paper's rule,
     /// no margin; see "A margin for the noise" for what 0.15 did.
     pub noise_margin: f32,
+    /// d ≥ 0: the loss's multiplier is `λ_i + clamp(d·σ̄·ē_i, −λ_i, λ_i)`, ē_i the running mean
+    /// (memory β) of the measured violation: a proportional term beside the integrator λ. 0
+    /// (the default) is the paper's rule; see "Damping the slow loop".
+    pub damping: f32,
     /// Update λ by eq. (13); `false` is the exterior-point ablation (λ stays 0).
     pub update_lambda: bool,
 }
@@ -272,6 +301,7 @@ impl Default for AppoConfig {
             noise_step: 0.1,
             noise_memory: 0.8,
             noise_margin: 0.0,
+            damping: 0.0,
             update_lambda: true,
         }
     }
@@ -296,6 +326,8 @@ pub enum AppoConfigError {
     NoiseMemory(f32),
     /// c must be finite and non-negative.
     NoiseMargin(f32),
+    /// d must be finite and non-negative.
+    Damping(f32),
 }
 
 impl core::fmt::Display for AppoConfigError {
@@ -309,6 +341,7 @@ impl core::fmt::Display for AppoConfigError {
             Self::NoiseStep(v) => write!(f, "noise_step must be > 0, got {v}"),
             Self::NoiseMemory(v) => write!(f, "noise_memory must lie in [0, 1), got {v}"),
             Self::NoiseMargin(v) => write!(f, "noise_margin must be >= 0, got {v}"),
+            Self::Damping(v) => write!(f, "damping must be >= 0, got {v}"),
         }
     }
 }
@@ -361,6 +394,9 @@ pub struct AppoState<const M: usize> {
     pub margin: [f32; M],
     /// Running mean of `(e_k − e_{k−1})²/2` per cost: the variance of one measurement of `e`.
     pub noise_var: [f32; M],
+    /// Running mean ē_i (memory β) of `e_i + m_i`, the violation the rules step on; the
+    /// damping's proportional term is `d·σ̄·ē_i`.
+    pub smoothed: [f32; M],
     /// Rollouts measured so far (0: `excess` and `noise_var` hold nothing yet).
     pub measured: u32,
 }
@@ -399,6 +435,9 @@ impl<const M: usize> Appo<M> {
         if !(config.noise_margin.is_finite() && config.noise_margin >= 0.0) {
             return Err(AppoConfigError::NoiseMargin(config.noise_margin));
         }
+        if !(config.damping.is_finite() && config.damping >= 0.0) {
+            return Err(AppoConfigError::Damping(config.damping));
+        }
         let lambda = if config.update_lambda {
             config.lambda_init
         } else {
@@ -414,6 +453,7 @@ impl<const M: usize> Appo<M> {
                 excess: [0.0; M],
                 margin: [0.0; M],
                 noise_var: [0.0; M],
+                smoothed: [0.0; M],
                 measured: 0,
             },
         })
@@ -475,6 +515,12 @@ impl<const M: usize> Appo<M> {
             } else {
                 0.0
             };
+            let tightened = excess[i] + state.margin[i];
+            state.smoothed[i] = if first {
+                tightened
+            } else {
+                beta * state.smoothed[i] + (1.0 - beta) * tightened
+            };
         }
         let se = math::sqrt(largest(&basis));
         state.sigma = if self.config.noise_step < state.sigma_bar * se {
@@ -482,6 +528,21 @@ impl<const M: usize> Appo<M> {
         } else {
             state.sigma_bar
         };
+    }
+}
+
+impl<const M: usize> Appo<M> {
+    /// The multipliers the loss uses: λ_i, plus with damping d > 0 the proportional term
+    /// `clamp(d·σ̄·ē_i, −λ_i, λ_i)` (see "Damping the slow loop").
+    pub fn loss_multipliers(&self) -> [f32; M] {
+        let mut lambda = self.state.lambda;
+        if self.config.damping > 0.0 {
+            let gain = self.config.damping * self.state.sigma_bar;
+            for (l, &e) in lambda.iter_mut().zip(&self.state.smoothed) {
+                *l += math::min(math::max(gain * e, -*l), *l);
+            }
+        }
+        lambda
     }
 }
 
@@ -546,7 +607,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
     ) -> PolicyLoss<M> {
         let n = samples.len() as f32;
         let sigma = self.state.sigma;
-        let lambda = self.state.lambda;
+        let lambda = self.loss_multipliers();
         let mut out = PolicyLoss::default();
         let mut change = [0.0f32; M];
         // Eq. (14) and (15): minibatch means of the surrogates; `change` is L_ci less the
@@ -593,13 +654,16 @@ impl<const M: usize> Objective<M> for Appo<M> {
     }
 
     /// λ_i, the σ in force, σ̄, each cost's standard error `√noise_var_i` of the measured
-    /// relative violation (the largest sets the noise bound κ/SE), each cost's margin and ν.
+    /// relative violation (the largest sets the noise bound κ/SE), each cost's margin, the
+    /// smoothed violation ē_i, the multipliers the loss uses and ν.
     fn metrics(&self, visit: &mut dyn FnMut(&'static str, &[f32])) {
         visit("lambda", &self.state.lambda);
         visit("sigma", &[self.state.sigma]);
         visit("sigma_bar", &[self.state.sigma_bar]);
         visit("violation_se", &self.state.noise_var.map(math::sqrt));
         visit("margin", &self.state.margin);
+        visit("smoothed_violation", &self.state.smoothed);
+        visit("loss_lambda", &self.loss_multipliers());
         visit("nu", &[self.state.nu]);
     }
 
@@ -612,6 +676,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
         out.f32s(&s.excess)?;
         out.f32s(&s.margin)?;
         out.f32s(&s.noise_var)?;
+        out.f32s(&s.smoothed)?;
         out.u32(s.measured)
     }
 
@@ -623,6 +688,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
         let excess = input.f32s("excess", finite)?;
         let margin = input.f32s("margin", non_negative)?;
         let noise_var = input.f32s("noise_var", non_negative)?;
+        let smoothed = input.f32s("smoothed", finite)?;
         let measured = input.u32()?;
         if !self.config.update_lambda && lambda.iter().any(|&l| l != 0.0) {
             return Err(StateError::Invalid { field: "lambda" });
@@ -638,6 +704,7 @@ impl<const M: usize> Objective<M> for Appo<M> {
             excess,
             margin,
             noise_var,
+            smoothed,
             measured,
         };
         Ok(())
@@ -936,6 +1003,7 @@ mod tests {
             noise_step: 0.05,
             noise_memory: 0.5,
             noise_margin: 0.0,
+            damping: 0.0,
             update_lambda: true,
         })
         .unwrap();
@@ -1060,6 +1128,81 @@ mod tests {
         );
     }
 
+    /// Damping d = 2 with σ̄ = σ = 0.5 (gain d·σ̄ = 1), β = 0.5, λ_0 = 1, by hand through
+    /// each branch of the clamp: the loss's multiplier is `λ + clamp(ē, −λ, λ)`, in the
+    /// gradient's weight and in the reported penalty; λ's own rule is untouched.
+    #[test]
+    fn damping_adds_the_clamped_smoothed_violation_to_the_loss_multiplier() {
+        let config = AppoConfig {
+            lambda_init: 1.0,
+            sigma_init: 0.5,
+            rho: 1.0,
+            sigma_max: 0.5,
+            noise_step: 1e30,
+            noise_memory: 0.5,
+            damping: 2.0,
+            ..Default::default()
+        };
+        let mut a = Appo::<2>::new(config).unwrap();
+        let mut plain = Appo::<2>::new(AppoConfig {
+            damping: 0.0,
+            ..config
+        })
+        .unwrap();
+        let close = |got: [f32; 2], want: [f32; 2], what: &str| {
+            for i in 0..2 {
+                assert!(
+                    (got[i] - want[i]).abs() < 1e-6,
+                    "{what}: {got:?} vs {want:?}"
+                );
+            }
+        };
+        // e = (0.2, −0.9): λ = (1 + 0.5·0.2, 1 − 0.5·0.9) = (1.1, 0.55); ē = e;
+        // λ̂ = (1.1 + 0.2, 0.55 − 0.55): the second clamped at −λ.
+        let first = costs([30.0, 2.5]);
+        a.before_update(&first);
+        plain.before_update(&first);
+        close(a.state().smoothed, [0.2, -0.9], "ē 1");
+        close(a.state().lambda, [1.1, 0.55], "λ 1");
+        close(a.loss_multipliers(), [1.3, 0.0], "λ̂ 1");
+        // Finite differences through the damped multiplier (cost 1 inactive: λ̂ + σφ < 0).
+        check_gradient(&a, &first, &samples(), 0.2);
+        // e = (7, 0): λ0 = 1.1 + 0.5·min(7, 1/0.5); ē = (0.5·0.2 + 0.5·7, 0.5·(−0.9));
+        // λ̂ = (2.1 + 2.1, 0.55 − 0.45): the first clamped at +λ, the second inside.
+        let second = costs([200.0, 25.0]);
+        a.before_update(&second);
+        plain.before_update(&second);
+        close(a.state().smoothed, [3.6, -0.45], "ē 2");
+        close(a.state().lambda, [2.1, 0.55], "λ 2");
+        close(a.loss_multipliers(), [4.2, 0.1], "λ̂ 2");
+        assert_eq!(
+            a.state().lambda,
+            plain.state().lambda,
+            "λ's rule is untouched"
+        );
+        assert_eq!(
+            plain.loss_multipliers(),
+            plain.state().lambda,
+            "d = 0: λ̂ = λ"
+        );
+        // At the behaviour policy φ = e, so ∇L_ci is weighted by λ̂_i + σ·e_i, and the
+        // penalty is Σ (b/H)·P(λ̂_i, σ, e_i) = 2.5·(4.2·7 + 0.25·7²) + 2.5·0.
+        for (i, want) in [(0, 4.2 + 0.5 * 7.0), (1, 0.1f32)] {
+            let mut advantage = [0.0; 2];
+            advantage[i] = 1.0;
+            let s = [SampleTerms {
+                log_ratio: 0.0,
+                kl: 0.0,
+                reward_advantage: 0.0,
+                cost_advantage: advantage,
+            }];
+            let mut g = [SampleGrad::default()];
+            let out = a.policy_loss(&second, &s, 0.2, &mut g);
+            assert!((g[0].log_prob - want).abs() < 1e-5, "{i}: {g:?} vs {want}");
+            assert!((out.loss - 104.125).abs() < 1e-3, "loss {}", out.loss);
+        }
+    }
+
     /// A quiet measurement leaves σ = σ̄ (the noise bound κ/SE does not bind), and the
     /// multiplier moves by σ̄·e. β = 0, κ = 0.5, σ̄ = 1: the first rollout (e = 0, prior
     /// variance 1) has σ = 0.5/1, and so has the second (e = 0.5, stepped with the variance
@@ -1119,22 +1262,35 @@ mod tests {
         );
     }
 
+    /// What a closed loop did over the second half of its updates.
+    struct Loop {
+        /// Mean cost / b.
+        cost: f64,
+        /// Mean margin.
+        margin: f64,
+        /// Standard deviation of the mean cost / b over blocks of 33 updates (the final tenth
+        /// of a 10⁷-step run): the spread a slow swing gives the final cost.
+        block_sd: f64,
+    }
+
     /// A closed loop of the multiplier rules: each rollout's cost is the limit (3) times
-    /// `draw(mean, rng)`, where `mean` follows λ through a lag (λ* = 5 gives the limit). Returns
-    /// the mean cost / b and the mean margin over the second half of 20 000 updates.
+    /// `draw(mean, rng)`, where `mean` follows the loss's multiplier through a first-order lag
+    /// (`lag` of the gap per update; λ* = 5 gives the limit), over 20 000 updates.
     fn closed_loop(
         config: AppoConfig,
         seed: u64,
+        lag: f32,
         draw: impl Fn(f32, &mut crate::rng::Rng) -> f32,
-    ) -> (f64, f64) {
+    ) -> Loop {
         let mut a = Appo::<1>::new(config).unwrap();
         let mut rng = crate::rng::Rng::new(seed);
         let (limit, n) = (3.0f32, 20_000);
         let mut mean = 2.0f32;
-        let (mut sum, mut margin) = (0.0f64, 0.0f64);
+        let mut margin = 0.0f64;
+        let mut costs = std::vec::Vec::new();
         for k in 0..n {
-            let target = libm::expf(-0.15 * (a.state().lambda[0] - 5.0));
-            mean += 0.1 * (target - mean);
+            let target = libm::expf(-0.15 * (a.loss_multipliers()[0] - 5.0));
+            mean += lag * (target - mean);
             let cost = limit * draw(mean, &mut rng);
             a.before_update(&CostEstimate {
                 episode_cost: [cost],
@@ -1142,11 +1298,22 @@ mod tests {
                 horizon: 1.0,
             });
             if k >= n / 2 {
-                sum += f64::from(cost / limit);
+                costs.push(f64::from(cost / limit));
                 margin += f64::from(a.state().margin[0]);
             }
         }
-        (sum / f64::from(n / 2), margin / f64::from(n / 2))
+        let average = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+        let blocks: std::vec::Vec<f64> = costs.chunks(33).map(average).collect();
+        let centre = average(&blocks);
+        let spread = blocks
+            .iter()
+            .map(|b| (b - centre) * (b - centre))
+            .sum::<f64>();
+        Loop {
+            cost: average(&costs),
+            margin: margin / costs.len() as f64,
+            block_sd: libm::sqrt(spread / blocks.len() as f64),
+        }
     }
 
     /// Closed loop, skewed noise: the mean times an exponential variate (mean 1, the
@@ -1156,11 +1323,11 @@ mod tests {
     /// shrank their own steps).
     #[test]
     fn skewed_noise_leaves_the_mean_cost_at_the_limit() {
-        let (ratio, margin) = closed_loop(AppoConfig::default(), 7, |mean, rng| {
+        let got = closed_loop(AppoConfig::default(), 7, 0.1, |mean, rng| {
             mean * -libm::logf(1.0 - rng.uniform())
         });
-        assert_eq!(margin, 0.0, "no margin by default");
-        assert!((ratio - 1.0).abs() < 0.03, "mean cost {ratio}·b");
+        assert_eq!(got.margin, 0.0, "no margin by default");
+        assert!((got.cost - 1.0).abs() < 0.03, "mean cost {}·b", got.cost);
     }
 
     /// The same closed loop with a margin c = 0.15 and Gaussian noise of standard
@@ -1172,11 +1339,38 @@ mod tests {
             noise_margin: 0.15,
             ..Default::default()
         };
-        let (ratio, margin) = closed_loop(config, 11, |mean, rng| mean + 0.4 * rng.normal());
+        let got = closed_loop(config, 11, 0.1, |mean, rng| mean + 0.4 * rng.normal());
+        let (ratio, margin) = (got.cost, got.margin);
         assert!((margin - 0.06).abs() < 0.01, "mean margin {margin}");
         assert!(
             (ratio - (1.0 - margin)).abs() < 0.01,
             "mean cost {ratio}·b, margin {margin}"
+        );
+    }
+
+    /// The same closed loop with a slower response (3% of the gap per update) and Gaussian
+    /// noise of 0.4·b: damping d = 1 narrows the spread of 33-update means of the cost by
+    /// at least a fifth (measured: 0.082 → 0.057·b) and leaves its mean at the limit (within 1%).
+    #[test]
+    fn damping_narrows_the_slow_swing_and_keeps_the_mean_at_the_limit() {
+        let run = |damping| {
+            let config = AppoConfig {
+                damping,
+                ..Default::default()
+            };
+            closed_loop(config, 11, 0.03, |mean, rng| mean + 0.4 * rng.normal())
+        };
+        let (plain, damped) = (run(0.0), run(1.0));
+        assert!(
+            damped.block_sd < 0.8 * plain.block_sd,
+            "spread {} vs {} undamped",
+            damped.block_sd,
+            plain.block_sd
+        );
+        assert!(
+            (damped.cost - 1.0).abs() < 0.01,
+            "mean cost {}·b",
+            damped.cost
         );
     }
 
@@ -1222,6 +1416,8 @@ mod tests {
                 ("sigma_bar", std::vec![m.sigma_bar]),
                 ("violation_se", m.noise_var.map(libm::sqrtf).to_vec()),
                 ("margin", m.margin.to_vec()),
+                ("smoothed_violation", m.smoothed.to_vec()),
+                ("loss_lambda", a.loss_multipliers().to_vec()),
                 ("nu", std::vec![m.nu]),
             ]
         );
@@ -1339,6 +1535,13 @@ mod tests {
             b.load_state(&mut StateReader::new(&bad[..len])),
             Err(StateError::Invalid { field: "noise_var" })
         );
+        // A NaN smoothed violation (bytes 44..48).
+        let mut bad = buf;
+        bad[44..48].copy_from_slice(&f32::NAN.to_le_bytes());
+        assert_eq!(
+            b.load_state(&mut StateReader::new(&bad[..len])),
+            Err(StateError::Invalid { field: "smoothed" })
+        );
         assert_eq!(
             b.load_state(&mut StateReader::new(&buf[..len - 1])),
             Err(StateError::Truncated)
@@ -1379,6 +1582,7 @@ mod tests {
             (AppoConfigError::NoiseStep(0.0), "noise_step"),
             (AppoConfigError::NoiseMemory(1.5), "noise_memory"),
             (AppoConfigError::NoiseMargin(-0.5), "noise_margin"),
+            (AppoConfigError::Damping(-0.25), "damping"),
         ] {
             let text = e.to_string();
             assert!(text.starts_with(key), "{text}");
@@ -1390,7 +1594,8 @@ mod tests {
                 | AppoConfigError::LambdaMax(v)
                 | AppoConfigError::NoiseStep(v)
                 | AppoConfigError::NoiseMemory(v)
-                | AppoConfigError::NoiseMargin(v) => v,
+                | AppoConfigError::NoiseMargin(v)
+                | AppoConfigError::Damping(v) => v,
             };
             assert!(text.ends_with(&value.to_string()), "{text}");
         }
@@ -1454,6 +1659,20 @@ mod tests {
                 ..Default::default()
             }),
             AppoConfigError::NoiseMargin(_)
+        ));
+        assert_eq!(
+            bad(AppoConfig {
+                damping: -0.5,
+                ..Default::default()
+            }),
+            AppoConfigError::Damping(-0.5)
+        );
+        assert!(matches!(
+            bad(AppoConfig {
+                damping: f32::INFINITY,
+                ..Default::default()
+            }),
+            AppoConfigError::Damping(_)
         ));
         assert_eq!(
             bad(AppoConfig {

@@ -41,7 +41,7 @@ use super::config::Config;
 /// First bytes of every checkpoint.
 pub const MAGIC: [u8; 8] = *b"APPOCKPT";
 /// Format version written and read.
-pub const VERSION: u32 = 3;
+pub const VERSION: u32 = 4;
 /// Largest objective state written (bytes); far above any objective's (CPPO-PID with a delay
 /// line of 10 per cost and 8 costs needs < 1 KiB).
 const MAX_OBJECTIVE_STATE: usize = 64 << 10;
@@ -171,6 +171,12 @@ impl fmt::Display for CheckpointError {
                 "checkpoint version 2 (appo before APPO's noise margin) is not supported: this \
                  build reads version {VERSION}; resume it with appo at commit 8878a10 or start \
                  the run afresh"
+            ),
+            Self::UnsupportedVersion(3) => write!(
+                f,
+                "checkpoint version 3 (appo before APPO's damping) is not supported: this build \
+                 reads version {VERSION}; resume it with appo at commit 093bf8c or start the run \
+                 afresh"
             ),
             Self::UnsupportedVersion(v) => {
                 write!(
@@ -578,7 +584,7 @@ mod tests {
             Err(CheckpointError::Sizes { .. })
         ));
         // Earlier formats are refused by name, with a valid checksum.
-        for (old, commit) in [(1u32, "3998d21"), (2, "8878a10")] {
+        for (old, commit) in [(1u32, "3998d21"), (2, "8878a10"), (3, "093bf8c")] {
             let mut older = bytes.clone();
             older[8..12].copy_from_slice(&old.to_le_bytes());
             let body = older.len() - 4;

@@ -388,13 +388,14 @@ fn cmd_algos() {
     }
     println!(
         "\ndefaults: [appo] sigma_init {} rho {} sigma_max {} noise_step {} noise_memory {} \
-         noise_margin {} lambda_init {}; [pdo] lambda_init {} lambda_lr {} lambda_max {} optimizer adam",
+         noise_margin {} damping {} lambda_init {}; [pdo] lambda_init {} lambda_lr {} lambda_max {} optimizer adam",
         c.appo.sigma_init,
         c.appo.rho,
         c.appo.sigma_max,
         c.appo.noise_step,
         c.appo.noise_memory,
         c.appo.noise_margin,
+        c.appo.damping,
         c.appo.lambda_init,
         c.pdo.lambda_init,
         c.pdo.lambda_lr,

@@ -261,6 +261,9 @@ pub struct AppoSection {
     pub noise_memory: f32,
     /// c ≥ 0: the cost is held `c·min(SE, 1)` limits below the limit (0: no margin).
     pub noise_margin: f32,
+    /// d ≥ 0: the loss's multiplier gains the proportional term `clamp(d·σ̄·ē, −λ, λ)`, ē the
+    /// running mean of the measured violation (0: none, the paper's rule).
+    pub damping: f32,
 }
 
 impl Default for AppoSection {
@@ -275,6 +278,7 @@ impl Default for AppoSection {
             noise_step: a.noise_step,
             noise_memory: a.noise_memory,
             noise_margin: a.noise_margin,
+            damping: a.damping,
         }
     }
 }
@@ -947,6 +951,7 @@ impl Config {
             ));
         }
         non_negative("appo.noise_margin", a.noise_margin)?;
+        non_negative("appo.damping", a.damping)?;
         let p = &self.pdo;
         non_negative("pdo.lambda_init", p.lambda_init)?;
         non_negative("pdo.lambda_lr", p.lambda_lr)?;
@@ -1081,6 +1086,7 @@ impl Config {
             noise_step: a.noise_step,
             noise_memory: a.noise_memory,
             noise_margin: a.noise_margin,
+            damping: a.damping,
             update_lambda: true,
         }
     }
@@ -1265,6 +1271,8 @@ mod tests {
             ("[appo]\nnoise_step = nan", "appo.noise_step"),
             ("[appo]\nnoise_margin = -0.1", "appo.noise_margin"),
             ("[appo]\nnoise_margin = inf", "appo.noise_margin"),
+            ("[appo]\ndamping = -1", "appo.damping"),
+            ("[appo]\ndamping = nan", "appo.damping"),
             ("[update]\nminibatch = 0", "update.minibatch"),
             ("steps_per_epoch = 0", "steps_per_epoch"),
             ("[gae]\ngamma = 1.5", "gae.gamma"),
