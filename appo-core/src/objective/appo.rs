@@ -532,15 +532,13 @@ impl<const M: usize> Appo<M> {
 }
 
 impl<const M: usize> Appo<M> {
-    /// The multipliers the loss uses: λ_i, plus with damping d > 0 the proportional term
-    /// `clamp(d·σ̄·ē_i, −λ_i, λ_i)` (see "Damping the slow loop").
+    /// The multipliers the loss uses: λ_i plus the proportional term `clamp(d·σ̄·ē_i, −λ_i, λ_i)`
+    /// (see "Damping the slow loop"); at d = 0 the term is ±0 and λ̂ = λ to the bit.
     pub fn loss_multipliers(&self) -> [f32; M] {
         let mut lambda = self.state.lambda;
-        if self.config.damping > 0.0 {
-            let gain = self.config.damping * self.state.sigma_bar;
-            for (l, &e) in lambda.iter_mut().zip(&self.state.smoothed) {
-                *l += math::min(math::max(gain * e, -*l), *l);
-            }
+        let gain = self.config.damping * self.state.sigma_bar;
+        for (l, &e) in lambda.iter_mut().zip(&self.state.smoothed) {
+            *l += math::min(math::max(gain * e, -*l), *l);
         }
         lambda
     }
@@ -1090,6 +1088,9 @@ mod tests {
         a.before_update(&at(30.0, 0.5));
         let m = *a.state();
         assert_eq!(m.margin, [0.2, 0.0]);
+        // The smoothed violation (the damping's) is that of the tightened constraint: e + m.
+        close(m.smoothed[0], 0.4, "ē0 1");
+        close(m.smoothed[1], 0.5, "ē1 1");
         close(m.lambda[0], 0.52, "λ0 1");
         close(m.lambda[1], 0.525, "λ1 1");
         close(m.nu, 0.640_312_4, "ν 1");
@@ -1110,6 +1111,8 @@ mod tests {
         close(m.sigma, 0.069_171, "σ 3");
         close(m.lambda[0], 0.528_083, "λ0 3");
         close(m.nu, 0.501_982, "ν 3");
+        // ē0 = 0.5·(0.5·0.4 + 0.5·(−0.1 + 0.2)) + 0.5·(−0.1 + 0.144568).
+        close(m.smoothed[0], 0.147_284, "ē0 3");
         // φ at the behaviour policy (r = 1, so the surrogate change is 0) is e + m: the cost
         // weight is λ + σ(e + m).
         let s = [SampleTerms {
