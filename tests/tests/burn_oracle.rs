@@ -677,6 +677,10 @@ fn appo_objective<const M: usize>(
         sigma_max: sigma.max(1.0),
         rho: 1.0,
         noise_step: 1e30,
+        // The loss's multiplier is λ itself: the oracle is given λ. (The damping's λ̂ is one
+        // scalar per cost in front of the same backward pass; the core's tests check it by hand
+        // and by finite differences.)
+        damping: 0.0,
         ..AppoConfig::default()
     })
     .expect("valid APPO config");

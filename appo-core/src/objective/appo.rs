@@ -15,8 +15,8 @@
 //! ```
 //!
 //! (`m_i ≥ 0` is an optional margin for the measurement's noise, 0 by default and then the
-//! paper's φ; "A margin for the noise" below. With the optional damping, off by default, the
-//! loss uses `λ̂_i` for `λ_i`; "Damping the slow loop".) Its gradient (eq. 10) is
+//! paper's φ; "A margin for the noise" below. With the damping, on by default, the loss uses
+//! `λ̂_i` for `λ_i`; "Damping the slow loop".) Its gradient (eq. 10) is
 //! `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost surrogate is weighted by
 //! `(λ_i + σ φ_i)₊`, the multiplier the next update would give. λ is thus a weight on the
 //! centred per-step cost advantages next to the standardised reward advantages, the same kind
@@ -152,7 +152,7 @@
 //! runs). No gain on the issue's measure, a loss of return, and a departure from the paper's
 //! rule: the default stays c = 0.
 //!
-//! # Damping the slow loop (off by default)
+//! # Damping the slow loop (on by default, d = 1)
 //! λ is an integrator, and the policy answers a change of its cost weight only after tens of
 //! updates: the loop swings slowly (periods of 40–230 epochs in the 10⁷-step runs of
 //! `results/2026-12-22-appo-oscillation/`), and each seed's final tenth (33 epochs, less than a
@@ -174,6 +174,22 @@
 //! of tens of limits would otherwise set the weight), and cannot reverse its sign. On the closed
 //! loop of the tests (a policy that answers with 3% of the gap per update, Gaussian noise of
 //! 0.4·b) d = 1 narrows the spread of 33-update means from 0.082 to 0.057·b at the same mean.
+//! This is our departure from the text: the paper's weight is `λ + σφ` with φ in-sample.
+//!
+//! Measured (`results/2026-12-22-appo-damping-1e7/`, d = 1, 10⁷ steps on `ball-circle` and
+//! `point-goal`, 2·10⁶ on `ant-run`, seeds 0–2 at each task's default limit and 0.7×, 1.4×,
+//! against the same code at d = 0 from `results/2026-12-22-appo-damping/runs-a-1e7`; the final
+//! cost is the mean of the last tenth, 3 seeds): cells in [0.85, 1.02]·b 8 of 9 against 6 of
+//! 9 (`ball-circle` 2.1: 1.07 against 0.99; 3: 0.94 against 1.07; 4.2: 1.00 against 0.97;
+//! `point-goal` 17.5: 0.93 against 1.06; 25: 0.92 against 1.02; 35: 1.01 against 0.94;
+//! `ant-run` 1.01, 1.00, 1.00 against 1.00, 1.00, 0.98); the standard deviation of the seeds'
+//! final costs, over the six noisy cells, 0.062 against 0.134·b, as in the first trial of the
+//! same rule at 5·10⁶ steps (0.123 against 0.221, `results/2026-12-22-appo-damping/`,
+//! variant b); the second-half median 0.977 against 0.976·b; mean |J_c − b| below PDO's at
+//! 7 of 9 either way (not `point-goal` 25 and 35, where PDO's 0.27 and 0.23 stand against
+//! 0.32 and 0.23); returns within a few percent (`point-goal` 8.4 against 10.5 at 25, 6.6
+//! against 5.6 at 17.5). So the default is d = 1; `[appo] damping = 0` gives the rule
+//! without it.
 //!
 //! # The measurement: an epoch of 30 000 steps
 //! The rules above run once per epoch on that epoch's `J_ci(π_k)`, so the epoch is the window of
@@ -212,9 +228,9 @@
 //!
 //! # Defaults
 //! σ̄_0 = 1 (the threshold is a violation of 100% of the limit), ρ = 1.1, σ_max = 10, κ = 0.1,
-//! β = 0.8, c = 0 (no margin), λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0
+//! β = 0.8, c = 0 (no margin), d = 1, λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0
 //! runs of `ant-run` (σ = 1 above), `ball-circle` and `point-goal` at their default limits (c
-//! from seeds 0–2 at three limits each, above), and checked on the analytic bandit at limits
+//! and d from seeds 0–2 at three limits each, above), and checked on the analytic bandit at limits
 //! 0.5, 1 and 2 (final cost within 2% of each, `cmdp::learning`).
 //!
 //! # Robustness (the paper's Appendix C)
@@ -281,15 +297,15 @@ pub struct AppoConfig {
     /// no margin; see "A margin for the noise" for what 0.15 did.
     pub noise_margin: f32,
     /// d ≥ 0: the loss's multiplier is `λ_i + clamp(d·σ̄·ē_i, −λ_i, λ_i)`, ē_i the running mean
-    /// (memory β) of the measured violation: a proportional term beside the integrator λ. 0
-    /// (the default) is the paper's rule; see "Damping the slow loop".
+    /// (memory β) of the measured violation: a proportional term beside the integrator λ. 1
+    /// is the default, 0 the paper's rule; see "Damping the slow loop".
     pub damping: f32,
     /// Update λ by eq. (13); `false` is the exterior-point ablation (λ stays 0).
     pub update_lambda: bool,
 }
 
 impl Default for AppoConfig {
-    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8, c = 0; see the module doc for the
+    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8, c = 0, d = 1; see the module doc for the
     /// measurements behind each.
     fn default() -> Self {
         Self {
@@ -301,7 +317,7 @@ impl Default for AppoConfig {
             noise_step: 0.1,
             noise_memory: 0.8,
             noise_margin: 0.0,
-            damping: 0.0,
+            damping: 1.0,
             update_lambda: true,
         }
     }
@@ -760,13 +776,15 @@ mod tests {
         }
     }
 
-    /// APPO with λ and σ in force, having measured `costs`, with a noise margin c = 0.15 so
-    /// that the loss tests check it in φ.
+    /// APPO with λ and σ = σ̄ in force, having measured `costs`, with a noise margin c = 0.15
+    /// and damping d = 1 so that the loss tests check both: the margin in φ, and the loss's
+    /// multiplier `λ̂ = λ + clamp(σ·ē, −λ, λ)` with ē = e + m (one measurement).
     fn appo_at(lambda: [f32; 2], sigma: f32, costs: &CostEstimate<2>) -> Appo<2> {
         let mut a = Appo::new(AppoConfig {
             sigma_init: sigma,
             sigma_max: sigma.max(1.0),
             noise_margin: 0.15,
+            damping: 1.0,
             ..Default::default()
         })
         .unwrap();
@@ -820,6 +838,7 @@ mod tests {
             let c = costs(episode_cost);
             let sigma = 0.4;
             let a = appo_at(lambda, sigma, &c);
+            let lambda = a.loss_multipliers();
             let mut got = [SampleGrad::default(); 5];
             a.policy_loss(&c, &s, clip, &mut got);
             let phi = phi_by_hand(&s, &c, f64::from(clip), a.state().margin);
@@ -875,6 +894,7 @@ mod tests {
             "c·min(SE, 1), SE = 1 at first"
         );
         let phi = phi_by_hand(&s, &c, clip, a.state().margin);
+        let lambda = a.loss_multipliers();
         let mut loss = -reward;
         for i in 0..2 {
             let (l, sg) = (f64::from(lambda[i]), f64::from(sigma));
@@ -915,9 +935,11 @@ mod tests {
         let c = costs([30.0, 20.0]);
         let (lambda, sigma) = ([0.5f32, 0.5], 2.0f32);
         let a = appo_at(lambda, sigma, &c);
-        // e = (0.2, −0.2), margins 0.15·min(SE, 1) = 0.15 (the first variance is max(e², 1)):
-        // weights (0.5 + 2·(0.2 + 0.15), 0.5 + 2·(−0.2 + 0.15)) = (1.2, 0.4).
-        let weight = [1.2f32, 0.4];
+        // e = (0.2, −0.2), margins 0.15·min(SE, 1) = 0.15 (the first variance is max(e², 1)),
+        // ē = e + m = (0.35, −0.05): λ̂ = (0.5 + min(2·0.35, 0.5), 0.5 − 2·0.05) = (1, 0.4);
+        // weights (1 + 2·0.35, 0.4 − 2·0.05) = (1.7, 0.3).
+        assert_eq!(a.loss_multipliers(), [1.0, 0.4]);
+        let weight = [1.7f32, 0.3];
         for shift in [0.0f32, 3.0, -7.0] {
             let mut s = samples();
             for t in s.iter_mut() {
@@ -1123,7 +1145,7 @@ mod tests {
         }];
         let mut g = [SampleGrad::default()];
         a.policy_loss(&at(22.5, 0.5), &s, 0.2, &mut g);
-        let weight = m.lambda[0] + m.sigma * (-0.1 + m.margin[0]);
+        let weight = a.loss_multipliers()[0] + m.sigma * (-0.1 + m.margin[0]);
         assert!(
             (g[0].log_prob - weight).abs() < 1e-6,
             "{} vs {weight}",

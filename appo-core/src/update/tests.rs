@@ -159,7 +159,8 @@ fn appo_parameter_gradient_is_reward_gradient_plus_weighted_cost_gradient() {
         let (b, h) = (costs.limit[0], costs.horizon);
         let margin = appo.state().margin[0];
         let phi = (episode_cost - b) / b + margin + h * (loss.cost_surrogate[0] - mean_adv) / b;
-        let weight = (lambda + sigma * phi).max(0.0);
+        // The loss's multiplier (λ plus the damping's term at the default d).
+        let weight = (appo.loss_multipliers()[0] + sigma * phi).max(0.0);
         for i in 0..g_appo.len() {
             let want = g_reward[i] + weight * g_cost[i];
             assert!(

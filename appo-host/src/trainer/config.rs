@@ -262,7 +262,7 @@ pub struct AppoSection {
     /// c ≥ 0: the cost is held `c·min(SE, 1)` limits below the limit (0: no margin).
     pub noise_margin: f32,
     /// d ≥ 0: the loss's multiplier gains the proportional term `clamp(d·σ̄·ē, −λ, λ)`, ē the
-    /// running mean of the measured violation (0: none, the paper's rule).
+    /// running mean of the measured violation (default 1; 0: none, the paper's rule).
     pub damping: f32,
 }
 
