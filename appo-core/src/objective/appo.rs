@@ -188,7 +188,10 @@
 //! variant b); the second-half median 0.977 against 0.976·b; mean |J_c − b| below PDO's at
 //! 7 of 9 either way (not `point-goal` 25 and 35, where PDO's 0.27 and 0.23 stand against
 //! 0.32 and 0.23); returns within a few percent (`point-goal` 8.4 against 10.5 at 25, 6.6
-//! against 5.6 at 17.5). So the default is d = 1; `[appo] damping = 0` gives the rule
+//! against 5.6 at 17.5). The same runs cut at shorter budgets: the spread is narrower from
+//! 100 epochs on and the tracking error lower at every budget, but at 2–3·10⁶ steps the damped
+//! cost is still above the limit in most cells (band 1 and 0 of 6, against 2 and 2 without).
+//! So the default is d = 1, for the paper's budget; `[appo] damping = 0` gives the rule
 //! without it.
 //!
 //! # The measurement: an epoch of 30 000 steps
@@ -234,8 +237,10 @@
 //! 0.5, 1 and 2 (final cost within 2% of each, `cmdp::learning`).
 //!
 //! # Robustness (the paper's Appendix C)
-//! Measured on this rule before the margin, i.e. with c = 0 (`results/2026-12-22-appo-robustness/`,
-//! default limits, 2 M steps, seeds 0–2, one hyper-parameter changed at a time). On `ball-circle` and `point-goal` the σ in
+//! Measured on this rule without the margin and the damping, c = 0 and d = 0
+//! (`results/2026-12-22-appo-robustness/`, default limits, 2 M steps, seeds 0–2, one
+//! hyper-parameter changed at a time; with the damping, σ̄ also sets the gain of its
+//! proportional term: `results/2026-12-22-appo-damping-1e7/`). On `ball-circle` and `point-goal` the σ in
 //! force is the noise bound `κ/SE` in every epoch (0.014–0.41 against σ̄ = 1…10), so σ̄₀ ×½…×4
 //! and ρ 1.05 or 1.5 leave λ, σ, every cost and every return identical to the bit: only σ̄ and ν
 //! differ (σ̄₀ ×¼ on `point-goal` binds in two seeds of three: 0.71 against 0.80·b). What
