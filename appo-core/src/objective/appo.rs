@@ -191,8 +191,11 @@
 //! against 5.6 at 17.5). The same runs cut at shorter budgets: the spread is narrower from
 //! 100 epochs on and the tracking error lower at every budget, but at 2–3·10⁶ steps the damped
 //! cost is still above the limit in most cells (band 1 and 0 of 6, against 2 and 2 without).
-//! So the default is d = 1, for the paper's budget; `[appo] damping = 0` gives the rule
-//! without it.
+//! Held out (`ball-circle` 2.5, `point-goal` 30, seeds 3–5, 10⁷ steps): 1.04 and 1.04·b with
+//! the damping (seeds' sd 0.12 and 0.02), 0.97 and 0.98·b without (0.15 and 0.10): the spread
+//! and the tracking error smaller again, but the centre just above the band, so over the eight
+//! cells the band count is 5 of 8 either way. The default is d = 1, for its precision;
+//! `[appo] damping = 0` gives the rule without it.
 //!
 //! # The measurement: an epoch of 30 000 steps
 //! The rules above run once per epoch on that epoch's `J_ci(π_k)`, so the epoch is the window of
