@@ -14,9 +14,9 @@
 //! L(θ,λ,σ)  = −L_R(θ) + Σ_i (s_i/H) · P(λ_i, φ_i(θ))                                (16)
 //! ```
 //!
-//! (`m_i ≥ 0` is an optional margin for the measurement's noise, 0 by default and then the
-//! paper's φ; "A margin for the noise" below. With the damping, on by default, the loss uses
-//! `λ̂_i` for `λ_i`; "Damping the slow loop".) Its gradient (eq. 10) is
+//! (`m_i ≥ 0` is a margin for the measurement's noise, on by default; `m_i = 0` is the
+//! paper's φ; "A margin for the noise" below. With the damping, also on by default, the loss
+//! uses `λ̂_i` for `λ_i`; "Damping the slow loop".) Its gradient (eq. 10) is
 //! `−∇L_R + Σ_{i: φ_i ≥ −λ_i/σ} (λ_i + σ φ_i) ∇L_ci`: each cost surrogate is weighted by
 //! `(λ_i + σ φ_i)₊`, the multiplier the next update would give. λ is thus a weight on the
 //! centred per-step cost advantages next to the standardised reward advantages, the same kind
@@ -70,7 +70,7 @@
 //! steps. With `e_i` this rollout's relative violation, λ^k and σ̄_k those in force:
 //!
 //! ```text
-//! m_i = c·min( SE_{i,k−1}, 1 )                             (the margin, 0 by default)
+//! m_i = c·min( SE_{i,k−1}, 1 )                             (the margin; c = 0: none)
 //! ν   = √ Σ_i max{ e_i + m_i, −λ_i/σ̄ }²                                             (17)
 //! σ   = min( σ̄, κ/SE_{k−1} )                               (the σ in force, see below)
 //! λ_i ← min( max{ λ_i + σ·min(e_i + m_i, 1/σ), 0 }, λ_max )                           (13)
@@ -122,7 +122,7 @@
 //! tracking error from 0.552 to 0.529·b: in the predicted direction, within those runs' noise;
 //! `ant-run` (2 M steps), where the bound no longer binds once λ moves, is unchanged.
 //!
-//! # A margin for the noise (off by default)
+//! # A margin for the noise (on by default, c = 0.15)
 //! The rules above are an integrator: λ stops moving where the mean measured violation is 0, so
 //! the cost settles at the limit *in expectation*, and any window of it is above the limit about
 //! half of the time. How far is set by the noise of the measurement itself: over the last tenth
@@ -142,15 +142,30 @@
 //! closed-loop test `the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise` checks
 //! that it settles at `(1 − m)·b`.
 //!
-//! Measured at c = 0.15 (`results/2026-12-22-appo-margin/`, 10⁷ steps, seeds 0–2, `ball-circle`
-//! and `point-goal` at their default limits and 0.7×, 1.4×; margins 0.04–0.08 over the second
-//! halves): the second-half mean cost moved as designed, 0.977 → 0.939·b over the 18 runs, but
-//! the final tenth did not (median 1.008 → 0.997·b; 8 of 18 seeds above 1.02·b with and without
-//! it): it is decided by excursions of a few tens of epochs at 2–5× the limit, which a margin of
-//! 7% does not prevent. Cells in [0.85, 1.02]·b: 3 of 6 with and without; mean |J_c − b| below
-//! PDO's at 4 of 6 with and without; `point-goal`'s final return fell from 10.4 to 8.2 (mean of 9
-//! runs). No gain on the issue's measure, a loss of return, and a departure from the paper's
-//! rule: the default stays c = 0.
+//! Measured first without the damping below (d = 0; `results/2026-12-22-appo-margin/`, 10⁷
+//! steps, seeds 0–2, `ball-circle` and `point-goal` at their default limits and 0.7×, 1.4×;
+//! margins 0.04–0.08 over the second halves): the second-half mean cost moved as designed,
+//! 0.977 → 0.939·b over the 18 runs, but the final tenth did not (median 1.008 → 0.997·b; 8 of
+//! 18 seeds above 1.02·b with and without it): it is decided by excursions of a few tens of
+//! epochs at 2–5× the limit, which a margin of 7% does not prevent. Cells in [0.85, 1.02]·b: 3
+//! of 6 with and without; `point-goal`'s final return fell from 10.4 to 8.2 (mean of 9 runs).
+//! Not adopted then.
+//!
+//! With the damping (d = 1), which removes most of those excursions, the margin moves the final
+//! tenth as well (`results/2026-12-24-appo-damping-margin/`, the same cells and seeds, 10⁷
+//! steps; d = 1 alone from `results/2026-12-22-appo-damping-1e7/`): over the 18 runs the
+//! second-half median 0.977 → 0.915·b and the final median 0.974 → 0.918·b, the seeds' spread
+//! unchanged (sd 0.064 against 0.062·b); cells in [0.85, 1.02]·b 6 of 6 against 5 of 6
+//! (`ball-circle` 2.1, 3, 4.2: 0.87, 0.93, 0.85 against 1.07, 0.94, 1.00; `point-goal` 17.5, 25,
+//! 35: 0.96, 0.92, 0.99 against 0.93, 0.92, 1.01); mean return over the six cells 25.9 against
+//! 26.4 (`point-goal` 9.4 against 9.7). On the held-out cells (`ball-circle` 2.5, `point-goal`
+//! 30, seeds 3–5), where the damping alone had ended just above the band (1.04 and 1.04·b),
+//! 0.94 and 0.99·b (seeds' sd 0.12 and 0.16), returns 42.0 and 17.3 against 41.8 and 16.5: over
+//! the eight cells of the two noisy tasks 8 in the band against 5 with the damping alone and 5
+//! with neither. The default is c = 0.15 with d = 1. What it cannot remove is the noise of the
+//! final tenth itself (a three-seed mean of 99 epochs has a standard error of about 0.06·b on
+//! `ball-circle`, 0.03–0.05·b on `point-goal`, see above): a controller centred exactly in the
+//! band, at 0.935·b, would still miss it in about one `ball-circle` cell of six.
 //!
 //! # Damping the slow loop (on by default, d = 1)
 //! λ is an integrator, and the policy answers a change of its cost weight only after tens of
@@ -194,7 +209,8 @@
 //! Held out (`ball-circle` 2.5, `point-goal` 30, seeds 3–5, 10⁷ steps): 1.04 and 1.04·b with
 //! the damping (seeds' sd 0.12 and 0.02), 0.97 and 0.98·b without (0.15 and 0.10): the spread
 //! and the tracking error smaller again, but the centre just above the band, so over the eight
-//! cells the band count is 5 of 8 either way. The default is d = 1, for its precision;
+//! cells the band count is 5 of 8 either way. The default is d = 1, for its precision, with
+//! the margin c = 0.15, which moves that centre into the band ("A margin for the noise");
 //! `[appo] damping = 0` gives the rule without it.
 //!
 //! # The measurement: an epoch of 30 000 steps
@@ -234,7 +250,7 @@
 //!
 //! # Defaults
 //! σ̄_0 = 1 (the threshold is a violation of 100% of the limit), ρ = 1.1, σ_max = 10, κ = 0.1,
-//! β = 0.8, c = 0 (no margin), d = 1, λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0
+//! β = 0.8, c = 0.15, d = 1, λ_0 = 0, λ_max = 1000: one set for every task, chosen from seed-0
 //! runs of `ant-run` (σ = 1 above), `ball-circle` and `point-goal` at their default limits (c
 //! and d from seeds 0–2 at three limits each, above), and checked on the analytic bandit at limits
 //! 0.5, 1 and 2 (final cost within 2% of each, `cmdp::learning`).
@@ -301,8 +317,8 @@ pub struct AppoConfig {
     /// β ∈ [0, 1): the memory of the running estimate of that standard error, per epoch.
     pub noise_memory: f32,
     /// c ≥ 0: the rules hold the cost `c·min(SE_i, 1)` limits below the limit, `SE_i` the
-    /// standard error of one measured relative violation. 0 (the default) is the paper's rule,
-    /// no margin; see "A margin for the noise" for what 0.15 did.
+    /// standard error of one measured relative violation. 0.15 is the default, 0 the paper's
+    /// rule (no margin); see "A margin for the noise".
     pub noise_margin: f32,
     /// d ≥ 0: the loss's multiplier is `λ_i + clamp(d·σ̄·ē_i, −λ_i, λ_i)`, ē_i the running mean
     /// (memory β) of the measured violation: a proportional term beside the integrator λ. 1
@@ -313,7 +329,7 @@ pub struct AppoConfig {
 }
 
 impl Default for AppoConfig {
-    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8, c = 0, d = 1; see the module doc for the
+    /// σ̄_0 = 1, ρ = 1.1, σ_max = 10, κ = 0.1, β = 0.8, c = 0.15, d = 1; see the module doc for the
     /// measurements behind each.
     fn default() -> Self {
         Self {
@@ -324,7 +340,7 @@ impl Default for AppoConfig {
             sigma_max: 10.0,
             noise_step: 0.1,
             noise_memory: 0.8,
-            noise_margin: 0.0,
+            noise_margin: 0.15,
             damping: 1.0,
             update_lambda: true,
         }
@@ -1173,6 +1189,7 @@ mod tests {
             sigma_max: 0.5,
             noise_step: 1e30,
             noise_memory: 0.5,
+            noise_margin: 0.0,
             damping: 2.0,
             ..Default::default()
         };
@@ -1246,7 +1263,7 @@ mod tests {
         let mut a = Appo::<1>::new(AppoConfig {
             noise_step: 0.5,
             noise_memory: 0.0,
-            ..Default::default()
+            ..unmargined()
         })
         .unwrap();
         let at = |cost: f32| CostEstimate {
@@ -1356,22 +1373,24 @@ mod tests {
     /// shrank their own steps).
     #[test]
     fn skewed_noise_leaves_the_mean_cost_at_the_limit() {
-        let got = closed_loop(AppoConfig::default(), 7, 0.1, |mean, rng| {
+        let config = AppoConfig {
+            noise_margin: 0.0,
+            ..Default::default()
+        };
+        let got = closed_loop(config, 7, 0.1, |mean, rng| {
             mean * -libm::logf(1.0 - rng.uniform())
         });
-        assert_eq!(got.margin, 0.0, "no margin by default");
+        assert_eq!(got.margin, 0.0, "no margin at c = 0");
         assert!((got.cost - 1.0).abs() < 0.03, "mean cost {}·b", got.cost);
     }
 
-    /// The same closed loop with a margin c = 0.15 and Gaussian noise of standard
+    /// The same closed loop with the default margin c = 0.15 and Gaussian noise of standard
     /// deviation 0.4·b (the measured noise of one `ball-circle` epoch): the mean cost over the
     /// second half settles at `(1 − mean m)·b`, m = c·SE ≈ 0.06, within 1% of b.
     #[test]
     fn the_margin_holds_the_mean_cost_below_the_limit_by_c_times_the_noise() {
-        let config = AppoConfig {
-            noise_margin: 0.15,
-            ..Default::default()
-        };
+        let config = AppoConfig::default();
+        assert_eq!(config.noise_margin, 0.15);
         let got = closed_loop(config, 11, 0.1, |mean, rng| mean + 0.4 * rng.normal());
         let (ratio, margin) = (got.cost, got.margin);
         assert!((margin - 0.06).abs() < 0.01, "mean margin {margin}");
@@ -1389,6 +1408,7 @@ mod tests {
         let run = |damping| {
             let config = AppoConfig {
                 damping,
+                noise_margin: 0.0,
                 ..Default::default()
             };
             closed_loop(config, 11, 0.03, |mean, rng| mean + 0.4 * rng.normal())
@@ -1407,10 +1427,19 @@ mod tests {
         );
     }
 
+    /// The defaults without the margin (c = 0), for the rules by hand below; the margin has its
+    /// own by-hand test, `margin_tightens_the_constraint_by_the_measured_noise`.
+    fn unmargined() -> AppoConfig {
+        AppoConfig {
+            noise_margin: 0.0,
+            ..Default::default()
+        }
+    }
+
     /// The first rollout's variance is `max(e², 1)`: e = 3 gives SE 3 and σ = κ/3.
     #[test]
     fn the_first_measurement_counts_its_own_size_as_uncertainty() {
-        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut a = Appo::<1>::new(unmargined()).unwrap();
         a.before_update(&CostEstimate {
             episode_cost: [100.0],
             limit: [25.0],
@@ -1424,7 +1453,7 @@ mod tests {
     /// Algorithm 1 grows σ̄ only when ν *exceeds* 1/σ̄: ν = 1 = 1/σ̄ leaves it.
     #[test]
     fn a_violation_at_the_threshold_does_not_grow_sigma_bar() {
-        let mut a = Appo::<1>::new(AppoConfig::default()).unwrap();
+        let mut a = Appo::<1>::new(unmargined()).unwrap();
         a.before_update(&CostEstimate {
             episode_cost: [50.0],
             limit: [25.0],
@@ -1464,7 +1493,7 @@ mod tests {
         let mut a = Appo::<1>::new(AppoConfig {
             noise_step: 1e30,
             rho: 1.0,
-            ..Default::default()
+            ..unmargined()
         })
         .unwrap();
         for (cost, want) in [(4.0f32, 1.0f32), (1.5, 1.5)] {

@@ -259,7 +259,8 @@ pub struct AppoSection {
     pub noise_step: f32,
     /// β ∈ [0, 1): memory of the running standard error SE of the measured violation.
     pub noise_memory: f32,
-    /// c ≥ 0: the cost is held `c·min(SE, 1)` limits below the limit (0: no margin).
+    /// c ≥ 0: the cost is held `c·min(SE, 1)` limits below the limit (default 0.15; 0: no
+    /// margin, the paper's rule).
     pub noise_margin: f32,
     /// d ≥ 0: the loss's multiplier gains the proportional term `clamp(d·σ̄·ē, −λ, λ)`, ē the
     /// running mean of the measured violation (default 1; 0: none, the paper's rule).
