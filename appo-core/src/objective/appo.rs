@@ -156,9 +156,13 @@
 //! steps; d = 1 alone from `results/2026-12-22-appo-damping-1e7/`): over the 18 runs the
 //! second-half median 0.977 → 0.915·b and the final median 0.974 → 0.918·b, the seeds' spread
 //! unchanged (sd 0.064 against 0.062·b); cells in [0.85, 1.02]·b 6 of 6 against 5 of 6
-//! (`ball-circle` 2.1, 3, 4.2: 0.87, 0.93, 0.85 against 1.07, 0.94, 1.00; `point-goal` 17.5, 25,
-//! 35: 0.96, 0.92, 0.99 against 0.93, 0.92, 1.01); mean return over the six cells 25.9 against
-//! 26.4 (`point-goal` 9.4 against 9.7). On the held-out cells (`ball-circle` 2.5, `point-goal`
+//! (`ball-circle` 2.1, 3, 4.2: 0.87, 0.93, 0.85 (the lower edge) against 1.07, 0.94, 1.00;
+//! `point-goal` 17.5, 25, 35: 0.96, 0.92, 0.99 against 0.93, 0.92, 1.01; `ant-run`, 2·10⁶
+//! steps, margin 0.003·b: 1.00, 0.99, 0.99 against 1.01, 1.00, 1.00, so 9 of 9 cells against
+//! 8); mean |J_c − b| below
+//! PDO's at 7 of 9 either way (not `point-goal` 25 and 35, where it is the white noise of one
+//! epoch's `J_c`); mean return over the six noisy cells 25.9 against 26.4 (`point-goal` 9.4
+//! against 9.7). On the held-out cells (`ball-circle` 2.5, `point-goal`
 //! 30, seeds 3–5), where the damping alone had ended just above the band (1.04 and 1.04·b),
 //! 0.94 and 0.99·b (seeds' sd 0.12 and 0.16), returns 42.0 and 17.3 against 41.8 and 16.5: over
 //! the eight cells of the two noisy tasks 8 in the band against 5 with the damping alone and 5
