@@ -93,10 +93,10 @@ def truncated(runs, epochs):
             for seed, run in runs]
 
 
-def robustness(damped):
+def robustness(damped, folder="2026-12-22-appo-damping-1e7/runs-robust"):
     """2 M-step runs at the default limits with one hyper-parameter changed (d = 1), against
     the damped 10⁷-step runs cut at epoch 67 (with a constant learning rate a longer run's
-    first 67 epochs are the 2 M-step run)."""
+    first 67 epochs are the 2 M-step run); `folder` holds one sub-folder per setting."""
     lines = ["", "Robustness with the damping (default limits, 2·10⁶ steps = 67 epochs, seeds "
              "0–2; \"defaults\" = this folder's 10⁷-step runs cut at epoch 67):", ""] + HEADER
     for task, b in (("ball-circle", 3.0), ("point-goal", 25.0)):
@@ -104,7 +104,7 @@ def robustness(damped):
         if base:
             lines.append(row(f"{task}, defaults (σ̄₀ 1, ρ 1.1)", truncated(base, 67)))
         for name in ("sigma0-0.25", "sigma0-4", "rho-1.05", "rho-1.5"):
-            runs = merged((f"2026-12-22-appo-damping-1e7/runs-robust/{name}", "appo"))
+            runs = merged((f"{folder}/{name}", "appo"))
             runs = runs.get(task, {}).get(b, [])
             if runs:
                 lines.append(row(f"{task}, {name}", runs))

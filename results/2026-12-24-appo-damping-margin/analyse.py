@@ -28,7 +28,7 @@ _spec = importlib.util.spec_from_file_location(
 damping = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(damping)
 merged, stats, figure, TARGET = damping.merged, damping.stats, damping.figure, damping.TARGET
-HEADER, row, by_budget = damping.HEADER, damping.row, damping.by_budget
+HEADER, row, by_budget, robustness = damping.HEADER, damping.row, damping.by_budget, damping.robustness
 second_half_mean = damping.second_half_mean
 
 THIS = "d = 1, c = 0.15"
@@ -60,6 +60,29 @@ def heldout():
                 score[name][1] += 1
     lines += ["", "Held-out cells in the band: " + ", ".join(
         f"{name} {band} of {n}" for name, (band, n) in score.items())]
+    return lines
+
+
+def block_tracking(sources, block=10):
+    """Tracking on means of `block` epochs: the second half's mean |mean_block(J_c) − b| / b,
+    which leaves out most of the white noise of one epoch's J_c (not the issue's measure)."""
+    lines = ["", f"Tracking on {block}-epoch means of J_c (second half; 3-seed mean), ball-circle "
+             "and point-goal, against the per-epoch tracking of the issue:", "",
+             "| task | b | " + " | ".join(sources) + " |", "|---|---:|" + "---|" * len(sources)]
+    for task in ("ball-circle", "point-goal"):
+        for b in TARGET[task]:
+            cells = []
+            for data in sources.values():
+                runs = data.get(task, {}).get(b, [])
+                per_run = []
+                for _, run in runs:
+                    half = run["cost"][len(run["cost"]) // 2:]
+                    means = [statistics.fmean(half[i:i + block])
+                             for i in range(0, len(half) - block + 1, block)]
+                    per_run.append(statistics.fmean(abs(m - b) for m in means) / b)
+                cells.append(f"{statistics.fmean(per_run):.2f} (per epoch "
+                             f"{stats(runs)['track']:.2f})" if len(runs) == 3 else "–")
+            lines.append(f"| {task} | {b:g} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -120,7 +143,8 @@ def main():
         ret = statistics.fmean(sc["ret"]) if sc["ret"] else float("nan")
         lines.append(f"| {name} | {sc['band']} | {below} | {sc['n']} | {half:.3f} | "
                      f"{final:.3f} | {sd:.3f} | {ret:.1f} |")
-    lines += by_budget(sources) + heldout()
+    lines += by_budget(sources) + block_tracking(sources) + heldout()
+    lines += robustness(sources[THIS], "2026-12-24-appo-damping-margin/runs-robust")
     open(os.path.join(HERE, "table.md"), "w").write("\n".join(lines) + "\n")
     print("\n".join(lines))
     for task in TARGET:
