@@ -263,7 +263,9 @@
 //! Measured on this rule without the margin and the damping, c = 0 and d = 0
 //! (`results/2026-12-22-appo-robustness/`, default limits, 2 M steps, seeds 0–2, one
 //! hyper-parameter changed at a time; with the damping, σ̄ also sets the gain of its
-//! proportional term: `results/2026-12-22-appo-damping-1e7/`). On `ball-circle` and `point-goal` the σ in
+//! proportional term: `results/2026-12-22-appo-damping-1e7/`; with the margin as well, at the
+//! present defaults: `results/2026-12-24-appo-damping-margin/`, `ball-circle` 0.89–1.45·b and
+//! `point-goal` 0.79–1.19·b at 2 M steps, within the seeds' spread of the defaults'). On `ball-circle` and `point-goal` the σ in
 //! force is the noise bound `κ/SE` in every epoch (0.014–0.41 against σ̄ = 1…10), so σ̄₀ ×½…×4
 //! and ρ 1.05 or 1.5 leave λ, σ, every cost and every return identical to the bit: only σ̄ and ν
 //! differ (σ̄₀ ×¼ on `point-goal` binds in two seeds of three: 0.71 against 0.80·b). What
