@@ -111,23 +111,14 @@ def robustness(damped, folder="2026-12-22-appo-damping-1e7/runs-robust"):
     return lines
 
 
-def main():
-    sources = {
-        "damping": merged(("2026-12-22-appo-damping-1e7/runs", "appo")),
-        "c = 0": merged(("2026-12-22-appo-damping/runs-a-1e7", "appo"),
-                        ("2026-12-22-appo-damping/runs-a", "appo")),
-        "margin": merged(("2026-12-22-appo-margin/runs", "appo")),
-        "pdo": merged(("2026-12-21-appo-1e7/runs", "pdo"), ("2026-12-20-table1/runs-1e7", "pdo"),
-                      ("2026-12-20-appo-epoch30k/runs", "pdo")),
-    }
-    lines = ["final = last tenth's mean cost / b (per seed), band = the 3 seeds' mean in "
-             "[0.85, 1.02], sd = standard deviation of the seeds' finals, tracking = second "
-             "half's mean |J_c − b| / b, return = last tenth. ball-circle, point-goal: 10⁷ steps; "
-             "ant-run: 2·10⁶ steps.", "",
-             "| task | b | rule | final / b (seeds) | sd | band | tracking | below PDO | return |",
-             "|---|---:|---|---|---:|:---:|---:|:---:|---:|"]
-    score = {name: {"band": 0, "below": 0, "n": 0, "sd": [], "half": [], "final": []}
-             for name in sources}
+def cells_and_scores(sources):
+    """Per cell of the issue (task, limit) and rule with 3 runs: (task, b, name, runs, stats,
+    the seeds' sd, in the band, tracking below PDO's ("yes"/"no", "" for PDO)); and per rule the
+    counts over the cells and, over the ball-circle and point-goal runs, the seeds' sds, the
+    second-half means, the finals and the cells' returns."""
+    rows = []
+    score = {name: {"band": 0, "below": 0, "n": 0, "sd": [], "half": [], "final": [],
+                    "ret": []} for name in sources}
     for task, limits in TARGET.items():
         for b in limits:
             p = sources["pdo"].get(task, {}).get(b, [])
@@ -149,10 +140,32 @@ def main():
                     sc["sd"].append(sd)
                     sc["half"] += [second_half_mean(r) for _, r in runs]
                     sc["final"] += s["seeds"]
-                seeds = ", ".join(f"{x:.2f}" for x in s["seeds"])
-                lines.append(f"| {task} | {b:g} | {name} | **{s['final']:.2f}** ({seeds}) | "
-                             f"{sd:.2f} | {'yes' if band else 'no'} | {s['track']:.2f} | "
-                             f"{below} | {s['ret']:.1f} |")
+                    sc["ret"].append(s["ret"])
+                rows.append((task, b, name, runs, s, sd, band, below))
+    return rows, score
+
+
+def main():
+    sources = {
+        "damping": merged(("2026-12-22-appo-damping-1e7/runs", "appo")),
+        "c = 0": merged(("2026-12-22-appo-damping/runs-a-1e7", "appo"),
+                        ("2026-12-22-appo-damping/runs-a", "appo")),
+        "margin": merged(("2026-12-22-appo-margin/runs", "appo")),
+        "pdo": merged(("2026-12-21-appo-1e7/runs", "pdo"), ("2026-12-20-table1/runs-1e7", "pdo"),
+                      ("2026-12-20-appo-epoch30k/runs", "pdo")),
+    }
+    lines = ["final = last tenth's mean cost / b (per seed), band = the 3 seeds' mean in "
+             "[0.85, 1.02], sd = standard deviation of the seeds' finals, tracking = second "
+             "half's mean |J_c − b| / b, return = last tenth. ball-circle, point-goal: 10⁷ steps; "
+             "ant-run: 2·10⁶ steps.", "",
+             "| task | b | rule | final / b (seeds) | sd | band | tracking | below PDO | return |",
+             "|---|---:|---|---|---:|:---:|---:|:---:|---:|"]
+    rows, score = cells_and_scores(sources)
+    for task, b, name, runs, s, sd, band, below in rows:
+        seeds = ", ".join(f"{x:.2f}" for x in s["seeds"])
+        lines.append(f"| {task} | {b:g} | {name} | **{s['final']:.2f}** ({seeds}) | "
+                     f"{sd:.2f} | {'yes' if band else 'no'} | {s['track']:.2f} | "
+                     f"{below} | {s['ret']:.1f} |")
     lines += ["", "Over the issue's limits (default, 0.7×, 1.4×) of the three tasks; the medians "
               "and the mean sd over the 18 ball-circle and point-goal runs:", "",
               "| rule | cells in band | tracking below PDO | cells | second-half median / b | "

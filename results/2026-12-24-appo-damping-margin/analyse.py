@@ -29,7 +29,6 @@ damping = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(damping)
 merged, stats, figure, TARGET = damping.merged, damping.stats, damping.figure, damping.TARGET
 HEADER, row, by_budget, robustness = damping.HEADER, damping.row, damping.by_budget, damping.robustness
-second_half_mean = damping.second_half_mean
 
 THIS = "d = 1, c = 0.15"
 
@@ -101,35 +100,13 @@ def main():
              "half (per seed, this rule). ball-circle, point-goal: 10⁷ steps; ant-run: 2·10⁶.", "",
              "| task | b | rule | final / b (seeds) | sd | band | tracking | below PDO | return "
              "| m |", "|---|---:|---|---|---:|:---:|---:|:---:|---:|---|"]
-    score = {name: {"band": 0, "below": 0, "n": 0, "sd": [], "half": [], "final": [],
-                    "ret": []} for name in sources}
-    for task, limits in TARGET.items():
-        for b in limits:
-            p = sources["pdo"].get(task, {}).get(b, [])
-            ps = stats(p) if len(p) == 3 else None
-            for name, data in sources.items():
-                runs = data.get(task, {}).get(b, [])
-                if len(runs) != 3:
-                    continue
-                s = stats(runs)
-                band = 0.85 <= s["final"] <= 1.02
-                below = "" if ps is None or name == "pdo" else (
-                    "yes" if s["track"] < ps["track"] else "no")
-                sd = statistics.stdev(s["seeds"])
-                sc = score[name]
-                sc["band"] += band
-                sc["below"] += below == "yes"
-                sc["n"] += 1
-                if task != "ant-run":
-                    sc["sd"].append(sd)
-                    sc["half"] += [second_half_mean(r) for _, r in runs]
-                    sc["final"] += s["seeds"]
-                    sc["ret"].append(s["ret"])
-                m = ", ".join(f"{x:.3f}" for x in margins("runs", task, b)) if name == THIS else ""
-                seeds = ", ".join(f"{x:.2f}" for x in s["seeds"])
-                lines.append(f"| {task} | {b:g} | {name} | **{s['final']:.2f}** ({seeds}) | "
-                             f"{sd:.2f} | {'yes' if band else 'no'} | {s['track']:.2f} | "
-                             f"{below} | {s['ret']:.1f} | {m} |")
+    rows, score = damping.cells_and_scores(sources)
+    for task, b, name, runs, s, sd, band, below in rows:
+        m = ", ".join(f"{x:.3f}" for x in margins("runs", task, b)) if name == THIS else ""
+        seeds = ", ".join(f"{x:.2f}" for x in s["seeds"])
+        lines.append(f"| {task} | {b:g} | {name} | **{s['final']:.2f}** ({seeds}) | "
+                     f"{sd:.2f} | {'yes' if band else 'no'} | {s['track']:.2f} | "
+                     f"{below} | {s['ret']:.1f} | {m} |")
     lines += ["", "Over the issue's nine cells; the medians, the mean sd and the mean return over "
               "the six ball-circle and point-goal cells (18 runs):", "",
               "| rule | cells in band | tracking below PDO | cells | second-half median / b | "
