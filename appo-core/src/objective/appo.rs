@@ -1195,9 +1195,8 @@ mod tests {
             sigma_max: 0.5,
             noise_step: 1e30,
             noise_memory: 0.5,
-            noise_margin: 0.0,
             damping: 2.0,
-            ..Default::default()
+            ..unmargined()
         };
         let mut a = Appo::<2>::new(config).unwrap();
         let mut plain = Appo::<2>::new(AppoConfig {
@@ -1379,11 +1378,7 @@ mod tests {
     /// shrank their own steps).
     #[test]
     fn skewed_noise_leaves_the_mean_cost_at_the_limit() {
-        let config = AppoConfig {
-            noise_margin: 0.0,
-            ..Default::default()
-        };
-        let got = closed_loop(config, 7, 0.1, |mean, rng| {
+        let got = closed_loop(unmargined(), 7, 0.1, |mean, rng| {
             mean * -libm::logf(1.0 - rng.uniform())
         });
         assert_eq!(got.margin, 0.0, "no margin at c = 0");
@@ -1414,8 +1409,7 @@ mod tests {
         let run = |damping| {
             let config = AppoConfig {
                 damping,
-                noise_margin: 0.0,
-                ..Default::default()
+                ..unmargined()
             };
             closed_loop(config, 11, 0.03, |mean, rng| mean + 0.4 * rng.normal())
         };
@@ -1433,8 +1427,8 @@ mod tests {
         );
     }
 
-    /// The defaults without the margin (c = 0), for the rules by hand below; the margin has its
-    /// own by-hand test, `margin_tightens_the_constraint_by_the_measured_noise`.
+    /// The defaults without the margin (c = 0), for the tests of the other rules; the margin has
+    /// its own by-hand test, `margin_tightens_the_constraint_by_the_measured_noise`.
     fn unmargined() -> AppoConfig {
         AppoConfig {
             noise_margin: 0.0,
